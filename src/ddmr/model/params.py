@@ -1,0 +1,179 @@
+"""Physical parameters of the robot (paper Table A1) and of its DC motors.
+
+All values are SI. The robot defaults are Table A1 of Yiğit & Sezgin (2023). The paper
+gives no motor data: the :class:`MotorParams` defaults are ASSUMPTIONS (loosely a
+common 12 V, 30:1 gear motor, SPEC §1.4) and every output that uses them says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+MOTOR_ASSUMPTION_NOTE = (
+    "Motor parameters are ASSUMED (the paper gives none): R_a = 2.2 ohm, L_a = 2.0 mH, "
+    "K_t = K_b = 0.0116, N = 30, U_max = 12 V (SPEC section 1.4)."
+)
+
+
+def _check(obj, name: str, *, positive: bool = False, nonneg: bool = False,
+           upper: float | None = None, unit: str = "") -> None:
+    value = getattr(obj, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"`{name}` must be a number{unit and f' [{unit}]'}, got {value!r}.")
+    ok = math.isfinite(value)
+    if positive:
+        ok = ok and value > 0
+        rule = "finite and > 0"
+    elif nonneg:
+        ok = ok and value >= 0
+        rule = "finite and >= 0"
+    else:
+        rule = "finite"
+    if upper is not None:
+        ok = ok and value <= upper
+        rule += f" and <= {upper}"
+    if not ok:
+        raise ValueError(f"`{name}` must be {rule}{unit and f' [{unit}]'}, got {value!r}.")
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class RobotParams:
+    """Mass and geometry of a differential-drive robot (paper Table A1).
+
+    Attributes
+    ----------
+    chassis_mass_kg : float
+        ``m_c``, chassis mass [kg], > 0.
+    wheel_mass_kg : float
+        ``m_w``, mass of one driven wheel [kg], >= 0.
+    chassis_inertia_kgm2 : float
+        ``I_c``, chassis yaw inertia about its centre of mass [kg m^2], >= 0.
+    wheel_inertia_axle_kgm2 : float
+        ``I_w``, inertia of one wheel about its axle [kg m^2], >= 0.
+    wheel_inertia_diameter_kgm2 : float
+        ``I_m``, inertia of one wheel about a diameter [kg m^2], >= 0.
+    wheel_radius_m : float
+        ``R``, wheel radius [m], > 0.
+    half_track_m : float
+        ``L``, distance from the axle midpoint C to each wheel [m], > 0.
+    com_offset_m : float
+        ``d``, distance of the chassis' centre of mass ahead of C [m] (any sign).
+
+    Examples
+    --------
+    >>> p = RobotParams()
+    >>> round(p.total_mass_kg, 6), round(p.yaw_inertia_kgm2, 7)
+    (0.75, 0.0203225)
+    >>> p.with_payload(1.0).chassis_mass_kg
+    1.65
+    """
+
+    chassis_mass_kg: float = 0.65
+    wheel_mass_kg: float = 0.05
+    chassis_inertia_kgm2: float = 0.001
+    wheel_inertia_axle_kgm2: float = 0.0005
+    wheel_inertia_diameter_kgm2: float = 0.0012
+    wheel_radius_m: float = 0.10
+    half_track_m: float = 0.275
+    com_offset_m: float = 0.12
+
+    def __post_init__(self) -> None:
+        _check(self, "chassis_mass_kg", positive=True, unit="kg")
+        _check(self, "wheel_mass_kg", nonneg=True, unit="kg")
+        _check(self, "chassis_inertia_kgm2", nonneg=True, unit="kg m^2")
+        _check(self, "wheel_inertia_axle_kgm2", nonneg=True, unit="kg m^2")
+        _check(self, "wheel_inertia_diameter_kgm2", nonneg=True, unit="kg m^2")
+        _check(self, "wheel_radius_m", positive=True, unit="m")
+        _check(self, "half_track_m", positive=True, unit="m")
+        _check(self, "com_offset_m", unit="m")
+
+    @property
+    def total_mass_kg(self) -> float:
+        """``m = m_c + 2 m_w`` [kg]."""
+        return self.chassis_mass_kg + 2.0 * self.wheel_mass_kg
+
+    @property
+    def yaw_inertia_kgm2(self) -> float:
+        """``I = I_c + m_c d^2 + 2 m_w L^2 + 2 I_m`` about C [kg m^2] (SPEC §1.2, erratum A.1)."""
+        return (self.chassis_inertia_kgm2
+                + self.chassis_mass_kg * self.com_offset_m ** 2
+                + 2.0 * self.wheel_mass_kg * self.half_track_m ** 2
+                + 2.0 * self.wheel_inertia_diameter_kgm2)
+
+    def with_payload(self, mass_kg: float) -> RobotParams:
+        """The robot with a point payload [kg] at the chassis' centre of mass (adds to ``m_c``)."""
+        if not (math.isfinite(mass_kg) and mass_kg >= 0):
+            raise ValueError(f"`payload mass_kg` must be finite and >= 0 [kg], got {mass_kg!r}.")
+        return dataclasses.replace(self, chassis_mass_kg=self.chassis_mass_kg + mass_kg)
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class MotorParams:
+    """Armature-controlled, geared DC motor (one per wheel), SPEC §1.3.
+
+    The defaults are ASSUMPTIONS: the paper gives no motor data (SPEC §1.4).
+
+    Attributes
+    ----------
+    armature_resistance_ohm : float
+        ``R_a`` [ohm], > 0.
+    armature_inductance_h : float
+        ``L_a`` [H], > 0. ``L_a / R_a`` (0.9 ms by default) is the electrical time constant.
+    torque_constant_nm_a : float
+        ``K_t`` [N m/A], > 0.
+    back_emf_constant_v_s_rad : float
+        ``K_b`` [V s/rad], > 0.
+    gear_ratio : float
+        ``N`` (motor turns per wheel turn), > 0.
+    supply_voltage_v : float
+        ``U_max``: the armature voltage saturates at ``±U_max`` [V], > 0.
+    gear_efficiency : float
+        ``η`` in (0, 1]: wheel torque is ``η N K_t i``. Default 1 (off).
+    viscous_friction_nm_s_rad : float
+        ``b``: friction torque ``b ω_j`` at each wheel [N m s/rad], >= 0. Default 0 (off).
+    rotor_inertia_kgm2 : float
+        ``J_m``, rotor inertia [kg m^2], >= 0; adds ``N^2 J_m`` to ``I_w``. Default 0 (off).
+    """
+
+    armature_resistance_ohm: float = 2.2
+    armature_inductance_h: float = 2.0e-3
+    torque_constant_nm_a: float = 0.0116
+    back_emf_constant_v_s_rad: float = 0.0116
+    gear_ratio: float = 30.0
+    supply_voltage_v: float = 12.0
+    gear_efficiency: float = 1.0
+    viscous_friction_nm_s_rad: float = 0.0
+    rotor_inertia_kgm2: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(self, "armature_resistance_ohm", positive=True, unit="ohm")
+        _check(self, "armature_inductance_h", positive=True, unit="H")
+        _check(self, "torque_constant_nm_a", positive=True, unit="N m/A")
+        _check(self, "back_emf_constant_v_s_rad", positive=True, unit="V s/rad")
+        _check(self, "gear_ratio", positive=True)
+        _check(self, "supply_voltage_v", positive=True, unit="V")
+        _check(self, "gear_efficiency", positive=True, upper=1.0)
+        _check(self, "viscous_friction_nm_s_rad", nonneg=True, unit="N m s/rad")
+        _check(self, "rotor_inertia_kgm2", nonneg=True, unit="kg m^2")
+
+    @property
+    def stall_torque_nm(self) -> float:
+        """Wheel torque at stall and full supply, ``η N K_t U_max / R_a`` [N m]."""
+        return (self.gear_efficiency * self.gear_ratio * self.torque_constant_nm_a
+                * self.supply_voltage_v / self.armature_resistance_ohm)
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class Payload:
+    """A point mass put on the chassis' centre of mass at ``time_s``; the controller is not told.
+
+    Velocities are continuous through the event (the mass is placed moving with the robot).
+    """
+
+    mass_kg: float = 1.0
+    time_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        _check(self, "mass_kg", nonneg=True, unit="kg")
+        _check(self, "time_s", nonneg=True, unit="s")
