@@ -1,0 +1,39 @@
+"""A straight line at constant speed."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .base import FlatOutputs, Trajectory, _const
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Line(Trajectory):
+    """Straight line from ``(x0_m, y0_m)`` along ``heading_rad`` at ``speed_m_s`` (> 0).
+
+    >>> Line(speed_m_s=2.0).sample(1.5)[:4].tolist()
+    [3.0, 0.0, 0.0, 2.0]
+    """
+
+    x0_m: float = 0.0
+    y0_m: float = 0.0
+    heading_rad: float = 0.0
+    speed_m_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("x0_m", "y0_m", "heading_rad"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"`{name}` must be finite, got {getattr(self, name)!r}.")
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
+            raise ValueError(f"`speed_m_s` must be finite and > 0 [m/s], got {self.speed_m_s!r}.")
+
+    def flat_outputs(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        v = self.speed_m_s
+        zero = np.zeros_like(t)
+        return FlatOutputs(self.x0_m + v * c * t, self.y0_m + v * s * t,
+                           _const(v * c, t), _const(v * s, t), zero, zero, zero, zero)

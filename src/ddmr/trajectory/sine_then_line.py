@@ -1,0 +1,51 @@
+"""The paper's reference (Yiğit & Sezgin 2023, §10.1; SPEC §2).
+
+``x_r = t, y_r = sin t`` for ``0 <= t <= 2π``, then the straight line ``x_r = t, y_r = 0``.
+At ``t = 2π`` the heading steps from π/4 to 0 and ``v_r`` from √2 to 1 m/s: the
+"transition zone" the paper tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .base import FlatOutputs, Trajectory, _const
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SineThenLine(Trajectory):
+    """Sinusoid ``y = A sin(x / λ)`` travelled at ``ẋ = speed`` until ``switch_time_s``, then a line.
+
+    The defaults (amplitude 1 m, ``x`` speed 1 m/s, switch at 2π s) are the paper's.
+
+    Examples
+    --------
+    >>> r = SineThenLine().sample([0.0, 7.0])
+    >>> [round(float(v), 4) for v in r[0, :4]], [round(float(v), 4) for v in r[1, :4]]
+    ([0.0, 0.0, 0.7854, 1.4142], [7.0, 0.0, 0.0, 1.0])
+    """
+
+    amplitude_m: float = 1.0
+    x_speed_m_s: float = 1.0
+    switch_time_s: float = 2.0 * math.pi
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude_m", "x_speed_m_s", "switch_time_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
+
+    def flat_outputs(self, t_s):
+        t = np.asarray(t_s, dtype=float)
+        a, c = self.amplitude_m, self.x_speed_m_s
+        on_sine = t <= self.switch_time_s
+        s, co = np.sin(t), np.cos(t)
+        zero = np.zeros_like(t)
+        return FlatOutputs(
+            x=c * t, y=np.where(on_sine, a * s, 0.0),
+            dx=_const(c, t), dy=np.where(on_sine, a * co, 0.0),
+            ddx=zero, ddy=np.where(on_sine, -a * s, 0.0),
+            dddx=zero, dddy=np.where(on_sine, -a * co, 0.0))
