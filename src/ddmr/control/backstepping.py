@@ -1,0 +1,86 @@
+"""Kinematic backstepping tracking law (KBBC).
+
+Kanayama's law (paper Eqs 20-25, SPEC §3.1) turns the pose error into velocity commands::
+
+    e_x =  cos θ (x_r − x) + sin θ (y_r − y)
+    e_y = −sin θ (x_r − x) + cos θ (y_r − y)
+    e_θ =  wrap(θ_r − θ)
+    v_c = v_r cos e_θ + k1 e_x
+    ω_c = ω_r + k2 v_r e_y + k3 v_r sin e_θ
+
+With perfect velocity tracking, ``V = (e_x² + e_y²)/2 + (1 − cos e_θ)/k2`` has
+``V̇ = −k1 e_x² − (k3/k2) v_r sin² e_θ <= 0``.
+
+References
+----------
+Y. Kanayama, Y. Kimura, F. Miyazaki, T. Noguchi, "A stable tracking control method for
+an autonomous mobile robot", Proc. IEEE ICRA, 1990, pp. 384-389.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from .._jit import jit
+from ..model.params import _check
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class Backstepping:
+    """Gains of the kinematic law. Defaults are the paper's (Table A2).
+
+    Attributes
+    ----------
+    k1 : float
+        Along-track gain [1/s], > 0.
+    k2 : float
+        Cross-track gain [1/m²], > 0.
+    k3 : float
+        Heading gain [1/m], > 0.
+    """
+
+    k1: float = 1.5
+    k2: float = 100.0
+    k3: float = 25.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "k3"):
+            _check(self, name, positive=True)
+
+
+@jit
+def wrap_angle(a):
+    """Wrap an angle [rad] into (−π, π]."""
+    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+
+
+@jit
+def backstepping(x, y, theta, v, omega, ref, k1, k2, k3):
+    """Errors, commands and their time derivatives.
+
+    ``ref`` holds ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)``; ``v, omega`` are the measured
+    body velocities, used for the exact derivatives ``v̇_c, ω̇_c`` of the commands (from
+    the error kinematics ``ė_x = ω e_y − v + v_r cos e_θ``, ``ė_y = −ω e_x + v_r sin e_θ``,
+    ``ė_θ = ω_r − ω``).
+
+    Returns ``(e_x, e_y, e_θ, v_c, ω_c, v̇_c, ω̇_c, V)``.
+    """
+    dx = ref[0] - x
+    dy = ref[1] - y
+    c = math.cos(theta)
+    s = math.sin(theta)
+    ex = c * dx + s * dy
+    ey = -s * dx + c * dy
+    eth = wrap_angle(ref[2] - theta)
+    vr, wr, vdr, wdr = ref[3], ref[4], ref[5], ref[6]
+    ce, se = math.cos(eth), math.sin(eth)
+    vc = vr * ce + k1 * ex
+    wc = wr + k2 * vr * ey + k3 * vr * se
+    exd = omega * ey - v + vr * ce
+    eyd = -omega * ex + vr * se
+    ethd = wr - omega
+    vcd = vdr * ce - vr * se * ethd + k1 * exd
+    wcd = wdr + k2 * (vdr * ey + vr * eyd) + k3 * (vdr * se + vr * ce * ethd)
+    lyap = 0.5 * (ex * ex + ey * ey) + (1.0 - ce) / k2
+    return ex, ey, eth, vc, wc, vcd, wcd, lyap

@@ -1,0 +1,141 @@
+"""The cascade: kinematic backstepping outside, a velocity loop inside (paper Fig 3)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import jit
+from ..model.plant import OMEGA, THETA, V, X, Y, Plant
+from .backstepping import Backstepping, backstepping
+from .base import VelocityLoop
+from .pid import PIDVelocity, pid_velocity
+from .sliding_mode import SlidingModeVelocity, smc_velocity
+
+LOOP_PID = 0
+LOOP_SMC = 1
+N_CTRL_STATE = 6
+INFO_LABELS = ("e_x", "e_y", "e_theta", "v_c", "omega_c", "sigma_1", "sigma_2", "lyapunov")
+
+
+class ControllerConsts(NamedTuple):
+    """Flat constants of the whole controller for the compiled kernels."""
+
+    loop: int
+    k1: float
+    k2: float
+    k3: float
+    u_max: float
+    kp_v: float = 0.0
+    ki_v: float = 0.0
+    kd_v: float = 0.0
+    kp_w: float = 0.0
+    ki_w: float = 0.0
+    kd_w: float = 0.0
+    tau_d: float = 1.0
+    aw_v: float = 0.0
+    aw_w: float = 0.0
+    alpha_v: float = 0.0
+    alpha_w: float = 0.0
+    gamma_v: float = 0.0
+    gamma_w: float = 0.0
+    tau_f: float = 1.0
+    phi_v: float = 0.0
+    phi_w: float = 0.0
+    rate_filter: float = 0.0
+    voltage_level: float = 0.0
+    tau_e: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class TrackingController:
+    """KBBC producing ``(v_c, ω_c)`` and a velocity loop producing the wheel commands.
+
+    >>> TrackingController(velocity=SlidingModeVelocity()).name
+    'smc'
+    """
+
+    kinematic: Backstepping = Backstepping()
+    velocity: VelocityLoop = PIDVelocity()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kinematic, Backstepping):
+            raise TypeError(f"`kinematic` must be Backstepping, got {self.kinematic!r}.")
+        if not isinstance(self.velocity, (PIDVelocity, SlidingModeVelocity)):
+            raise TypeError("`velocity` must be PIDVelocity or SlidingModeVelocity, "
+                            f"got {type(self.velocity).__name__}.")
+
+    @property
+    def name(self) -> str:
+        return self.velocity.name
+
+    def consts(self, nominal: Plant) -> ControllerConsts:
+        """Constants for the kernels, with ``nominal`` the plant the controller believes in."""
+        loop = LOOP_PID if isinstance(self.velocity, PIDVelocity) else LOOP_SMC
+        k = self.kinematic
+        return ControllerConsts(loop=loop, k1=k.k1, k2=k.k2, k3=k.k3,
+                                u_max=nominal.input_limit,
+                                **self.velocity.kernel_params(nominal))
+
+    def sample_period_limit_s(self) -> float:
+        """Smallest filter time constant: a sampled loop's period must not exceed it."""
+        v = self.velocity
+        if isinstance(v, PIDVelocity):
+            return v.derivative_filter_s
+        taus = [v.equivalent_filter_s]
+        if v.error_rate == "filter" and v.input_level == "voltage":
+            taus.append(v.error_filter_s)
+        return min(taus)
+
+
+@jit
+def controller_eval(s, xc, ref, cc, pn, dxc, info):
+    """Evaluate the cascade: returns the raw wheel commands ``(u_R, u_L)``.
+
+    Writes the controller state's rates into ``dxc`` (6,) and :data:`INFO_LABELS` into
+    ``info`` (8,). ``pn`` is the nominal plant's :class:`PlantConsts`.
+    """
+    ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
+        s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
+    e_v = vc - s[V]
+    e_w = wc - s[OMEGA]
+    if cc.loop == LOOP_PID:
+        u_r, u_l = pid_velocity(e_v, e_w, xc, cc, cc.u_max, dxc)
+        info[5] = math.nan
+        info[6] = math.nan
+    else:
+        u_r, u_l = smc_velocity(s, e_v, e_w, vcd, wcd, xc, cc, pn, dxc, info[5:7])
+    info[0] = ex
+    info[1] = ey
+    info[2] = eth
+    info[3] = vc
+    info[4] = wc
+    info[7] = lyap
+    return u_r, u_l
+
+
+@jit
+def controller_init(s, ref, cc, xc):
+    """Initial controller state: integrators and ``û_eq`` at 0, filters at the first error."""
+    ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
+        s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
+    for j in range(N_CTRL_STATE):
+        xc[j] = 0.0
+    e_v = vc - s[V]
+    e_w = wc - s[OMEGA]
+    if cc.loop == LOOP_PID:
+        xc[2] = e_v
+        xc[3] = e_w
+    else:
+        xc[4] = e_v
+        xc[5] = e_w
+
+
+def initial_controller_state(controller: TrackingController, nominal: Plant, state, ref) -> np.ndarray:
+    """Python entry to :func:`controller_init`."""
+    xc = np.zeros(N_CTRL_STATE)
+    controller_init(np.asarray(state, float), np.asarray(ref, float), controller.consts(nominal), xc)
+    return xc
