@@ -1,0 +1,335 @@
+"""The simulator: a sampled (zero-order hold) or continuous-time controller on the plant.
+
+* ``mode="sampled"`` (default): the controller runs every ``control_period_s`` on the
+  measured state; its command is held over the period while the plant is integrated in
+  ``substeps`` fixed steps; the controller's own states advance by forward Euler.
+* ``mode="continuous"``: controller and plant form one ODE, the controller evaluated at
+  every integrator stage (as Simulink's continuous blocks are); ``control_period_s`` is
+  then only the logging interval, and the step is ``control_period_s / substeps``.
+
+The loop is compiled (numba). Everything is logged once per control period.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .. import __version__
+from .._jit import jit
+from ..control.tracking import INFO_LABELS, N_CTRL_STATE, TrackingController, controller_eval, controller_init
+from ..model.motor import saturate
+from ..model.params import Payload
+from ..model.plant import ACTUATOR_DC, I_L, I_R, N_STATE, OMEGA, STATE_LABELS, V, Plant, drive_torques, plant_rhs
+from ..trajectory.base import REF_LABELS, Trajectory
+from .integrators import get_integrator, rk_combine
+from .result import SimResult, Status
+
+MODES = ("sampled", "continuous")
+V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = 50.0, 500.0, 1000.0
+
+_LOG_LABELS = ("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u_L", "tau_R", "tau_L")
+SIGNAL_UNITS = {
+    "t": "s", "x_r": "m", "y_r": "m", "theta_r": "rad", "v_r": "m/s", "omega_r": "rad/s",
+    "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s", "i_R": "A", "i_L": "A",
+    "e_x": "m", "e_y": "m", "e_theta": "rad", "v_c": "m/s", "omega_c": "rad/s",
+    "sigma_1": "-", "sigma_2": "-", "lyapunov": "m^2",
+    "u_R": "V or N m", "u_L": "V or N m", "tau_R": "N m", "tau_L": "N m",
+    "ex_world": "m", "ey_world": "m", "position_error": "m", "power": "W", "mass": "kg",
+}
+
+
+@jit
+def _diverged(s):
+    for j in range(N_STATE):
+        if not math.isfinite(s[j]):
+            return True
+    return (abs(s[V]) > V_MAX_M_S or abs(s[OMEGA]) > OMEGA_MAX_RAD_S
+            or abs(s[I_R]) > CURRENT_MAX_A or abs(s[I_L]) > CURRENT_MAX_A)
+
+
+@jit
+def plant_step(s, u, pc, h, a, b, stages, tmp):
+    """One explicit RK step of the plant alone, ``u`` held; updates ``s`` in place."""
+    n_st = b.shape[0]
+    for i in range(n_st):
+        rk_combine(s, h, a[i], stages, i, N_STATE, tmp)
+        plant_rhs(tmp, u, pc, stages[i])
+    for m in range(N_STATE):
+        acc = 0.0
+        for i in range(n_st):
+            acc += b[i] * stages[i, m]
+        s[m] += h * acc
+
+
+@jit
+def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u):
+    """One explicit RK step of plant + controller (continuous mode); updates ``z`` in place."""
+    n_st = b.shape[0]
+    nz = N_STATE + N_CTRL_STATE
+    for i in range(n_st):
+        rk_combine(z, h, a[i], stages, i, nz, tmp)
+        u[0], u[1] = controller_eval(tmp[:N_STATE], tmp[N_STATE:], ref[ref_base + int(round(2.0 * c[i]))],
+                                     cc, pn, dxc, info)
+        plant_rhs(tmp[:N_STATE], u, pc, stages[i, :N_STATE])
+        stages[i, N_STATE:] = dxc
+    for m in range(nz):
+        acc = 0.0
+        for i in range(n_st):
+            acc += b[i] * stages[i, m]
+        z[m] += h * acc
+
+
+@jit
+def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
+                pc_pre, pc_post, k_payload, pn, cc, log):
+    """Simulate ``n_steps`` control periods from ``z`` = (plant 7, controller 6).
+
+    Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written; fewer than
+    ``n_steps + 1`` means the run diverged.
+    """
+    h = period / substeps
+    n_st = b.shape[0]
+    nz = N_STATE + N_CTRL_STATE
+    stages = np.empty((n_st, nz))
+    tmp = np.empty(nz)
+    dxc = np.empty(N_CTRL_STATE)
+    info = np.empty(8)
+    u = np.empty(2)
+    for k in range(n_steps + 1):
+        pc = pc_post if k >= k_payload else pc_pre
+        r = ref[2 * substeps * k]
+        s = z[:N_STATE]
+        u_r, u_l = controller_eval(s, z[N_STATE:], r, cc, pn, dxc, info)
+        u[0] = u_r
+        u[1] = u_l
+        row = log[k]
+        row[0] = k * period
+        row[1:6] = r[:5]
+        row[6:13] = s
+        row[13:21] = info
+        row[21] = saturate(u_r, pc.u_max)
+        row[22] = saturate(u_l, pc.u_max)
+        row[23], row[24] = drive_torques(s, u, pc)
+        if k == n_steps:
+            return k + 1
+        if continuous:
+            for j in range(substeps):
+                _closed_loop_step(z, ref, 2 * (k * substeps + j), pc, pn, cc, h, a, b, c,
+                                  stages, tmp, dxc, info, u)
+        else:
+            for m in range(N_CTRL_STATE):
+                z[N_STATE + m] += period * dxc[m]
+            for j in range(substeps):
+                plant_step(s, u, pc, h, a, b, stages, tmp)
+        if _diverged(z) or not math.isfinite(z[N_STATE]):
+            return k + 1
+    return n_steps + 1
+
+
+def _check_positive(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
+
+
+def simulate(plant: Plant, controller: TrackingController, trajectory: Trajectory, *,
+             duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 2,
+             mode: str = "sampled", integrator: str = "rk4", payload: Payload | None = None,
+             initial_state=None, nominal_plant: Plant | None = None) -> SimResult:
+    """Simulate the closed loop.
+
+    Parameters
+    ----------
+    plant : Plant
+        The real robot and actuators (before any payload).
+    controller : TrackingController
+        KBBC + velocity loop.
+    trajectory : Trajectory
+        The reference.
+    duration_s : float
+        Simulated time [s] (rounded to whole control periods).
+    control_period_s : float
+        Sample period of the controller [s] (default 1 ms, 1 kHz); the logging interval.
+    substeps : int
+        Integrator steps per control period (default 2: a 0.5 ms step against the
+        motors' 0.9 ms electrical time constant).
+    mode : {"sampled", "continuous"}
+        Zero-order-hold digital controller, or controller evaluated at every stage.
+    integrator : str
+        A key of :data:`ddmr.sim.integrators.INTEGRATORS` (default ``"rk4"``).
+    payload : Payload, optional
+        Mass put on the chassis at ``payload.time_s`` (applied at the first control
+        sample at or after it); the controller is not told.
+    initial_state : array_like, optional
+        ``plant.n_state`` values; default: at rest at the origin, heading 0.
+    nominal_plant : Plant, optional
+        The model the controller believes (default: ``plant``).
+
+    Returns
+    -------
+    SimResult
+        ``status`` is ``Status.DIVERGED`` if the state blew up; the log stops there.
+
+    Examples
+    --------
+    >>> from ddmr.control import make_controller
+    >>> from ddmr.trajectory import SineThenLine
+    >>> r = simulate(Plant(), make_controller("pid", "tuned"), SineThenLine(), duration_s=1.0)
+    >>> r.ok, r.t_s.shape
+    (True, (1001,))
+    """
+    if not isinstance(plant, Plant):
+        raise TypeError(f"`plant` must be a Plant, got {type(plant).__name__}.")
+    if not isinstance(controller, TrackingController):
+        raise TypeError(f"`controller` must be a TrackingController, got {type(controller).__name__}.")
+    if not isinstance(trajectory, Trajectory):
+        raise TypeError(f"`trajectory` must be a Trajectory, got {type(trajectory).__name__}.")
+    _check_positive("duration_s", duration_s)
+    _check_positive("control_period_s", control_period_s)
+    if control_period_s > duration_s:
+        raise ValueError(f"`control_period_s` must be <= `duration_s`, got "
+                         f"control_period_s={control_period_s}, duration_s={duration_s}.")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"`substeps` must be an integer >= 1, got {substeps!r}.")
+    if mode not in MODES:
+        raise ValueError(f"`mode` must be one of {MODES}, got {mode!r}.")
+    tab = get_integrator(integrator)
+    if mode == "sampled" and control_period_s > controller.sample_period_limit_s() * (1 + 1e-12):
+        raise ValueError(
+            f"`control_period_s`={control_period_s} exceeds the controller's smallest filter "
+            f"time constant {controller.sample_period_limit_s()} s; a sampled (forward-Euler) "
+            "filter is then unstable. Raise the filter time constant or the control rate.")
+    if payload is not None and not isinstance(payload, Payload):
+        raise TypeError(f"`payload` must be a Payload, got {type(payload).__name__}.")
+    nominal = plant if nominal_plant is None else nominal_plant
+    if nominal.is_dc != plant.is_dc:
+        raise ValueError("`nominal_plant` must have the same actuator kind as `plant`.")
+
+    n_steps = int(round(duration_s / control_period_s))
+    s0 = np.zeros(N_STATE)
+    if initial_state is not None:
+        init = np.asarray(initial_state, dtype=float)
+        if init.shape != (plant.n_state,) or not np.all(np.isfinite(init)):
+            raise ValueError(f"`initial_state` must be {plant.n_state} finite values "
+                             f"{plant.state_labels}, got {initial_state!r}.")
+        s0[: plant.n_state] = init
+    h = control_period_s / substeps
+    ref = trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (h / 2.0))
+    if payload is None or payload.mass_kg == 0.0:
+        k_payload, post = n_steps + 1, plant
+    else:
+        k_payload = int(math.ceil(payload.time_s / control_period_s - 1e-9))
+        post = plant.with_payload(payload.mass_kg)
+    cc = controller.consts(nominal)
+    pn = nominal.consts()
+    z = np.zeros(N_STATE + N_CTRL_STATE)
+    z[:N_STATE] = s0
+    controller_init(z[:N_STATE], ref[0], cc, z[N_STATE:])
+    log = np.full((n_steps + 1, len(_LOG_LABELS)), np.nan)
+    wall = time.perf_counter()
+    rows = _run_kernel(z, ref, n_steps, substeps, float(control_period_s), mode == "continuous",
+                       tab.a, tab.b, tab.c, plant.consts(), post.consts(), k_payload, pn, cc, log)
+    wall = time.perf_counter() - wall
+    status = Status.OK if rows == n_steps + 1 else Status.DIVERGED
+    log = log[:rows]
+    signals = {name: log[:, j].copy() for j, name in enumerate(_LOG_LABELS)}
+    if not plant.is_dc:
+        del signals["i_R"], signals["i_L"]
+    _derived_signals(signals, plant, payload, k_payload, control_period_s)
+    meta = dict(plant=plant, controller=controller, trajectory=trajectory, mode=mode,
+                control_period_s=control_period_s, substeps=substeps, integrator=integrator,
+                payload=payload, duration_s=n_steps * control_period_s, wall_time_s=wall,
+                ddmr_version=__version__, nominal_plant=nominal)
+    return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
+                     diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
+
+
+def _derived_signals(sig, plant, payload, k_payload, period):
+    sig["ex_world"] = sig["x_r"] - sig["x"]
+    sig["ey_world"] = sig["y_r"] - sig["y"]
+    sig["position_error"] = np.hypot(sig["ex_world"], sig["ey_world"])
+    if plant.is_dc:
+        sig["power"] = sig["u_R"] * sig["i_R"] + sig["u_L"] * sig["i_L"]
+    mass = np.full(sig["t"].shape, plant.robot.total_mass_kg)
+    if payload is not None:
+        mass[k_payload:] += payload.mass_kg
+    sig["mass"] = mass
+
+
+@jit
+def _replay_kernel(t_in, u_in, pc_pre, pc_post, t_payload, h_max, a, b, out):
+    s = np.zeros(N_STATE)
+    stages = np.empty((b.shape[0], N_STATE))
+    tmp = np.empty(N_STATE)
+    u = np.empty(2)
+    n = t_in.shape[0]
+    out[0] = s
+    for k in range(n - 1):
+        u[0] = u_in[k, 0]
+        u[1] = u_in[k, 1]
+        t0, t1 = t_in[k], t_in[k + 1]
+        # split the interval where the payload lands
+        for seg in range(2):
+            if seg == 0:
+                ta, tb = t0, min(t1, max(t0, t_payload))
+            else:
+                ta, tb = max(t0, t_payload), t1
+            if tb <= ta:
+                continue
+            pc = pc_post if ta >= t_payload else pc_pre
+            n_sub = int(math.ceil((tb - ta) / h_max - 1e-9))
+            h = (tb - ta) / n_sub
+            for j in range(n_sub):
+                plant_step(s, u, pc, h, a, b, stages, tmp)
+        out[k + 1] = s
+        if _diverged(s):
+            return k + 2
+    return n
+
+
+def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
+           max_step_s: float = 2.5e-4, integrator: str = "rk4") -> np.ndarray:
+    """Drive the plant open-loop with given wheel inputs, from rest at the origin.
+
+    Parameters
+    ----------
+    t_s : array_like (n,)
+        Strictly increasing times [s]; input row ``k`` is held on ``[t_k, t_{k+1})``.
+    inputs : array_like (n, 2)
+        ``(u_R, u_L)`` [V] for DC motors or ``(τ_R, τ_L)`` [N m] for ideal torque.
+    max_step_s : float
+        Largest integrator step [s] (default 0.25 ms, see ``tests/sim``).
+
+    Returns
+    -------
+    ndarray (n, plant.n_state)
+        The state at each ``t_k`` (row 0 is the initial rest state). Raises
+        ``FloatingPointError`` naming the time if the state diverges.
+
+    >>> x = replay(Plant(), [0.0, 1.0], [[6.0, 6.0], [0.0, 0.0]])
+    >>> x.shape
+    (2, 7)
+    """
+    t = np.ascontiguousarray(t_s, dtype=float)
+    u = np.ascontiguousarray(inputs, dtype=float)
+    if t.ndim != 1 or u.shape != (t.shape[0], 2):
+        raise ValueError(f"`t_s` (n,) and `inputs` (n, 2) must match, got {t.shape} and {u.shape}.")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(u))):
+        raise ValueError("`t_s` and `inputs` must be finite.")
+    if t.shape[0] > 1 and np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise ValueError(f"`t_s` must be strictly increasing; row {k} has t={t[k]} after {t[k - 1]}.")
+    _check_positive("max_step_s", max_step_s)
+    tab = get_integrator(integrator)
+    if payload is None:
+        t_pay, post = math.inf, plant
+    else:
+        t_pay, post = payload.time_s, plant.with_payload(payload.mass_kg)
+    out = np.full((t.shape[0], N_STATE), np.nan)
+    rows = _replay_kernel(t, u, plant.consts(), post.consts(), float(t_pay), float(max_step_s),
+                          tab.a, tab.b, out)
+    if rows < t.shape[0]:
+        raise FloatingPointError(f"the state diverged by t={t[rows - 1]} s: {out[rows - 1].tolist()}")
+    return out[:, : plant.n_state]

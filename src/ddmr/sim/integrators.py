@@ -1,0 +1,54 @@
+"""Fixed-step explicit Runge-Kutta schemes, as Butcher tableaus.
+
+The engine picks one by name from :data:`INTEGRATORS` (as scipy's ``METHODS``). Stage
+times must be 0, 1/2 or 1 of the step: the engine samples the reference on a half-step
+grid for the continuous-time controller mode.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import jit
+
+
+class Tableau(NamedTuple):
+    """``a`` (s, s) strictly lower triangular, ``b`` (s,), ``c`` (s,), and the classical order."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    order: int
+
+
+def _tableau(a, b, c, order) -> Tableau:
+    return Tableau(np.array(a, float), np.array(b, float), np.array(c, float), order)
+
+
+INTEGRATORS: dict[str, Tableau] = {
+    "euler": _tableau([[0.0]], [1.0], [0.0], 1),
+    "heun": _tableau([[0, 0], [1, 0]], [0.5, 0.5], [0, 1], 2),
+    "midpoint": _tableau([[0, 0], [0.5, 0]], [0, 1], [0, 0.5], 2),
+    "rk4": _tableau([[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]],
+                    [1 / 6, 1 / 3, 1 / 3, 1 / 6], [0, 0.5, 0.5, 1], 4),
+}
+
+
+def get_integrator(name: str) -> Tableau:
+    """The tableau called ``name``; ``ValueError`` naming the choices otherwise."""
+    try:
+        return INTEGRATORS[name]
+    except KeyError:
+        raise ValueError(f"unknown integrator {name!r}; expected one of {tuple(INTEGRATORS)}.") from None
+
+
+@jit
+def rk_combine(y, h, a_row, stages, n_prev, n, out):
+    """``out[:n] = y[:n] + h Σ_{j < n_prev} a_row[j] stages[j, :n]`` (a stage's argument)."""
+    for m in range(n):
+        acc = 0.0
+        for j in range(n_prev):
+            acc += a_row[j] * stages[j, m]
+        out[m] = y[m] + h * acc
