@@ -1,0 +1,132 @@
+"""Figures of the paper (Figs 4-21), PID and SMC overlaid, payload time marked."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..sim.result import SimResult  # noqa: E402
+
+STYLE = {"pid": dict(color="tab:blue", lw=1.4, zorder=3), "smc": dict(color="tab:red", lw=1.0, alpha=0.75, zorder=2)}
+LABEL = {"pid": "KBBC + PID", "smc": "KBBC + SMC"}
+REF_STYLE = dict(color="black", lw=1.0, ls="--", label="reference")
+
+# (paper figure number, file stem, signal, y label, title) for each scenario
+_TIME_FIGS = [
+    ("x_error", "e_x", "$e_x$ (robot frame) [m]", "x error"),
+    ("y_error", "e_y", "$e_y$ (robot frame) [m]", "y error"),
+    ("heading_error", "e_theta", r"$e_\theta$ [rad]", "heading error"),
+    ("angular_velocity", "omega", r"$\omega$ [rad/s]", "angular velocity"),
+    ("linear_velocity", "v", "$v$ [m/s]", "linear velocity"),
+    ("left_torque", "tau_L", r"$\tau_L$ [N m]", "left wheel torque"),
+    ("right_torque", "tau_R", r"$\tau_R$ [N m]", "right wheel torque"),
+]
+_REF_OF = {"omega": "omega_r", "v": "v_r"}
+
+
+def _finish(fig, ax, path: Path, payload_s: float | None, note: str | None) -> Path:
+    if payload_s is not None:
+        ax.axvline(payload_s, color="tab:green", ls=":", lw=1.5, label=f"payload lands ({payload_s:g} s)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if note:
+        fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom")
+    fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_paths(runs: Mapping[str, SimResult], path: Path, title: str, *, note: str | None = None,
+               reference_only: bool = False) -> Path:
+    """Reference path and the driven paths in the x-y plane."""
+    fig, ax = plt.subplots(figsize=(9.0, 3.6))
+    first = next(iter(runs.values()))
+    ax.plot(first["x_r"], first["y_r"], **{**REF_STYLE, "zorder": 4})
+    if not reference_only:
+        for name, r in runs.items():
+            ax.plot(r["x"], r["y"], label=LABEL.get(name, name), **STYLE.get(name, {}))
+        pay = first.meta.get("payload")
+        if pay is not None:
+            for name, r in runs.items():
+                k = int(np.searchsorted(r.t_s, pay.time_s))
+                if k < len(r.t_s):
+                    ax.plot(r["x"][k], r["y"][k], "o", color=STYLE.get(name, {}).get("color"), ms=6)
+            ax.plot([], [], "o", color="0.4", label=f"payload lands ({pay.time_s:g} s)")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.set_aspect("equal", adjustable="datalim")
+    return _finish(fig, ax, path, None, note)
+
+
+def plot_signal(runs: Mapping[str, SimResult], signal: str, ylabel: str, path: Path, title: str,
+                *, note: str | None = None, reference: str | None = None) -> Path:
+    """One signal against time for each run (PID and SMC overlaid)."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    first = next(iter(runs.values()))
+    if reference:
+        ax.plot(first.t_s, first[reference], **REF_STYLE)
+    for name, r in runs.items():
+        ax.plot(r.t_s, r[signal], label=LABEL.get(name, name), **STYLE.get(name, {}))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    pay = first.meta.get("payload")
+    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)
+
+
+def plot_mass(run: SimResult, path: Path, title: str, *, note: str | None = None) -> Path:
+    fig, ax = plt.subplots(figsize=(7.5, 3.2))
+    ax.plot(run.t_s, run["mass"], color="tab:green", label="m (robot + payload)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("total mass [kg]")
+    ax.set_ylim(0, max(run["mass"].max() * 1.2, 1.0))
+    ax.set_title(title)
+    pay = run.meta.get("payload")
+    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)
+
+
+def paper_figures(nominal: Mapping[str, SimResult], payload: Mapping[str, SimResult], out_dir: Path,
+                  *, setting: str, note: str | None = None) -> list[Path]:
+    """Write ``fig04_*.png`` … ``fig21_*.png`` into ``out_dir``; returns their paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [plot_paths(nominal, out_dir / "fig04_reference_path.png",
+                        "Fig 4 - reference path: sinusoid, then a line from t = 2π s",
+                        note=note, reference_only=True),
+             plot_paths(nominal, out_dir / "fig05_tracking.png",
+                        f"Fig 5 - path tracking, PID vs SMC, no payload ({setting})", note=note)]
+    for i, (stem, sig, ylabel, what) in enumerate(_TIME_FIGS):
+        paths.append(plot_signal(nominal, sig, ylabel, out_dir / f"fig{6 + i:02d}_{stem}.png",
+                                 f"Fig {6 + i} - {what}, PID vs SMC, no payload ({setting})",
+                                 note=note, reference=_REF_OF.get(sig)))
+    paths.append(plot_mass(next(iter(payload.values())), out_dir / "fig13_total_mass.png",
+                           "Fig 13 - total mass of the robot", note=note))
+    paths.append(plot_paths(payload, out_dir / "fig14_tracking_payload.png",
+                            f"Fig 14 - path tracking, PID vs SMC, with payload ({setting})", note=note))
+    for i, (stem, sig, ylabel, what) in enumerate(_TIME_FIGS):
+        paths.append(plot_signal(payload, sig, ylabel, out_dir / f"fig{15 + i:02d}_{stem}_payload.png",
+                                 f"Fig {15 + i} - {what}, PID vs SMC, with payload ({setting})",
+                                 note=note, reference=_REF_OF.get(sig)))
+    return paths
+
+
+def plot_position_error_settings(runs: Mapping[str, SimResult], path: Path, title: str,
+                                 *, note: str | None = None) -> Path:
+    """Position error against time (log scale) for several runs, e.g. sampled vs continuous."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    for label, r in runs.items():
+        ax.semilogy(r.t_s, np.maximum(r["position_error"], 1e-6), label=label, lw=1.1)
+    ax.axhline(0.05, color="0.3", lw=0.8, ls="--", label="capture radius 5 cm")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("position error [m]")
+    ax.set_title(title)
+    first = next(iter(runs.values()))
+    pay = first.meta.get("payload")
+    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)

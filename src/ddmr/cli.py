@@ -1,0 +1,175 @@
+"""Command line: ``ddmr plant`` (replay wheel inputs) and ``ddmr reproduce`` (the paper's study).
+
+User errors print one line, ``ddmr: error: ...``, to stderr and exit with status 2; no
+traceback, and no output file is left behind (outputs are written to a temporary
+file or directory and renamed into place when complete).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from . import __version__
+
+EXIT_USAGE = 2
+EXIT_DIVERGED = 1
+_HEADERS = {"dc": ("t", "u_R", "u_L"), "torque": ("t", "tau_R", "tau_L")}
+
+
+class UserError(Exception):
+    """A problem with the user's input; its message is printed as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line instead of usage + message
+        raise UserError(f"{message} (see `{self.prog} --help`)")
+
+
+def _parse_payload(text: str):
+    from .model.params import Payload
+    mass, sep, when = text.partition("@")
+    try:
+        if not sep:
+            raise ValueError
+        mass_kg, time_s = float(mass), float(when)
+    except ValueError:
+        raise UserError(f"--payload must look like KG@SECONDS (e.g. 1.0@5), got {text!r}") from None
+    if not (math.isfinite(mass_kg) and mass_kg >= 0):
+        raise UserError(f"--payload mass must be finite and >= 0 kg, got {mass!r}")
+    if not (math.isfinite(time_s) and time_s >= 0):
+        raise UserError(f"--payload time must be finite and >= 0 s, got {when!r}")
+    return Payload(mass_kg=mass_kg, time_s=time_s)
+
+
+def read_inputs_csv(path: Path, actuator: str):
+    """Read ``t,u_R,u_L`` (or ``t,tau_R,tau_L``) rows; ``UserError`` names the line and column."""
+    import numpy as np
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise UserError(f"--inputs: no such file: {path}") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise UserError(f"--inputs: cannot read {path}: {exc.__class__.__name__}") from None
+    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1) if ln.strip()]
+    expected = _HEADERS[actuator]
+    if not lines:
+        raise UserError(f"{path}: empty file; expected the header {','.join(expected)}")
+    header = tuple(c.strip() for c in lines[0][1].split(","))
+    if header != expected:
+        raise UserError(f"{path}: line {lines[0][0]}: header must be {','.join(expected)} "
+                        f"for --actuator {actuator}, got {lines[0][1].strip()!r}")
+    if len(lines) < 2:
+        raise UserError(f"{path}: no data rows after the header")
+    rows = []
+    for n, ln in lines[1:]:
+        cells = [c.strip() for c in ln.split(",")]
+        if len(cells) != 3:
+            raise UserError(f"{path}: line {n}: expected 3 values ({','.join(expected)}), got {len(cells)}")
+        values = []
+        for name, cell in zip(expected, cells):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise UserError(f"{path}: line {n}, column {name}: not a number: {cell!r}") from None
+            if not math.isfinite(value):
+                raise UserError(f"{path}: line {n}, column {name}: must be finite, got {cell!r}")
+            values.append(value)
+        if rows and values[0] <= rows[-1][0]:
+            raise UserError(f"{path}: line {n}: time must increase, got t={cells[0]} after t={rows[-1][0]!r}")
+        rows.append(values)
+    arr = np.array(rows)
+    return arr[:, 0], arr[:, 1:]
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _cmd_plant(args) -> int:
+    from .model.plant import DCMotors, IdealTorque, Plant
+    from .sim.engine import replay
+    t, u = read_inputs_csv(Path(args.inputs), args.actuator)
+    payload = _parse_payload(args.payload) if args.payload else None
+    out = Path(args.out)
+    if out.is_dir():
+        raise UserError(f"--out is a directory: {out}")
+    plant = Plant(actuator=DCMotors() if args.actuator == "dc" else IdealTorque())
+    try:
+        states = replay(plant, t, u, payload=payload)
+    except FloatingPointError as exc:
+        print(f"ddmr: error: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+    lines = [",".join(("t",) + plant.state_labels)]
+    lines += [",".join(format(v, ".17g") for v in (ti, *row)) for ti, row in zip(t, states)]
+    _write_atomic(out, "\n".join(lines) + "\n")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .analysis.reproduce import reproduce
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out exists and is not a directory: {out}")
+    start = time.perf_counter()
+    _, table = reproduce(out, gains=args.gains)
+    print(table)
+    print(f"\nwrote {out}/ (metrics.json, metrics.csv, reproduction.md, figures/) "
+          f"in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="ddmr", description="Trajectory tracking of differential-drive mobile robots.")
+    parser.add_argument("--version", action="version", version=f"ddmr {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("plant", help="replay wheel inputs from a CSV through the robot model",
+                       description="Replay wheel inputs through the model (Table A1 robot; motor "
+                                   "parameters are the SPEC's ASSUMED defaults). Each input row is "
+                                   "held until the next row's time; the robot starts at rest at (0, 0, 0).")
+    p.add_argument("--inputs", required=True, metavar="IN.csv",
+                   help="header t,u_R,u_L (volts, dc) or t,tau_R,tau_L (N m, torque)")
+    p.add_argument("--out", required=True, metavar="OUT.csv",
+                   help="one row per input row: t,x,y,theta,v,omega[,i_R,i_L] (SI units)")
+    p.add_argument("--actuator", choices=("dc", "torque"), default="dc", help="actuator model (default dc)")
+    p.add_argument("--payload", metavar="KG@SECONDS", help="add a payload, e.g. 1.0@5")
+    p.set_defaults(func=_cmd_plant)
+    r = sub.add_parser("reproduce", help="reproduce the paper's whole study",
+                       description="Nominal and 1 kg payload runs with KBBC+PID and KBBC+SMC; writes "
+                                   "figures/, metrics.json, metrics.csv and reproduction.md.")
+    r.add_argument("--out", default="ddmr-reproduction", metavar="DIR",
+                   help="output directory (default ./ddmr-reproduction)")
+    r.add_argument("--gains", choices=("paper", "tuned"), default="paper",
+                   help="paper: Table A2 (default); tuned: retuned for a 1 kHz sampled loop")
+    r.set_defaults(func=_cmd_reproduce)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except UserError as exc:
+        print(f"ddmr: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("ddmr: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
