@@ -174,7 +174,7 @@ def plant_rhs(s, u, c, out):
 def plant_derivative(state, u, plant: Plant) -> np.ndarray:
     """``ds/dt`` for one state of ``plant.n_state`` entries and input ``u`` (2,), e.g. for scipy.
 
-    >>> plant_derivative(np.zeros(7), [12.0, 12.0], Plant())[5]   # di_R/dt = U/L_a
+    >>> float(plant_derivative(np.zeros(7), [12.0, 12.0], Plant())[5])   # di_R/dt = U/L_a
     6000.0
     """
     s = np.zeros(N_STATE)
