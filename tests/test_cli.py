@@ -130,3 +130,14 @@ def test_reproduce_refuses_a_file_as_out(tmp_path):
 def test_no_command_is_a_usage_error(capsys):
     assert main([]) == 2
     assert "ddmr: error:" in capsys.readouterr().err
+
+
+def test_reproduce_tuned_gains_track_at_1khz(tmp_path):
+    # The tuned set exists to track at 1 kHz: every claim-independent check is that both
+    # loops capture the path (error < 5 cm for good) in the sampled main setting.
+    assert main(["reproduce", "--gains", "tuned", "--out", str(tmp_path / "rep")]) == 0
+    doc = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert doc["setting"]["mode"] == "sampled" and doc["setting"]["control_period_s"] == 1e-3
+    for r in doc["runs"]:
+        assert r["capture_time_s"] is not None and r["max_position_error_after_10s_m"] < 0.05
+        assert r["supply_saturated_fraction"] < 0.05

@@ -22,8 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..control.backstepping import Backstepping
 from ..control.gains import LOOPS, make_controller
 from ..control.sliding_mode import SlidingModeVelocity
+from ..control.tracking import TrackingController
 from ..model.params import MOTOR_ASSUMPTION_NOTE, Payload
 from ..model.plant import Plant
 from ..sim.engine import simulate
@@ -188,8 +190,6 @@ def _claims_md(claims: list[dict]) -> str:
 
 def _voltage_level_smc(setting: Setting) -> dict:
     """The paper's literal SMC surface at the voltage level, for the record."""
-    from ..control.backstepping import Backstepping
-    from ..control.tracking import TrackingController
     ctrl = TrackingController(kinematic=Backstepping(), velocity=SlidingModeVelocity(input_level="voltage"))
     r = simulate(Plant(), ctrl, SineThenLine(), duration_s=DURATION_S, mode=setting.mode,
                  control_period_s=setting.control_period_s, substeps=SUBSTEPS)
@@ -268,11 +268,10 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
         nominal = {c: runs["nominal", c] for c in LOOPS}
         payload = {c: runs["payload", c] for c in LOOPS}
         paper_figures(nominal, payload, fig_dir, setting=main.label, note=note)
+        by_setting = {main: runs, other: other_runs}
         for scenario in SCENARIOS:
-            compare = {}
-            for loop in LOOPS:
-                compare[f"{loop.upper()}, {CONTINUOUS.label}"] = (runs if main is CONTINUOUS else other_runs)[scenario, loop]
-                compare[f"{loop.upper()}, {SAMPLED_1KHZ.label}"] = (runs if main is SAMPLED_1KHZ else other_runs)[scenario, loop]
+            compare = {f"{loop.upper()}, {s.label}": by_setting[s][scenario, loop]
+                       for loop in LOOPS for s in (CONTINUOUS, SAMPLED_1KHZ)}
             plot_position_error_settings(
                 compare, fig_dir / f"extra_position_error_{scenario}.png",
                 f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note)
