@@ -24,7 +24,7 @@ from ..model.motor import saturate
 from ..model.params import Payload
 from ..model.plant import ACTUATOR_DC, I_L, I_R, N_STATE, OMEGA, STATE_LABELS, V, Plant, drive_torques, plant_rhs
 from ..trajectory.base import REF_LABELS, Trajectory
-from .integrators import get_integrator, rk_combine
+from .integrators import get_integrator, rk_combine, rk_update
 from .result import SimResult, Status
 
 MODES = ("sampled", "continuous")
@@ -57,11 +57,7 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
     for i in range(n_st):
         rk_combine(s, h, a[i], stages, i, N_STATE, tmp)
         plant_rhs(tmp, u, pc, stages[i])
-    for m in range(N_STATE):
-        acc = 0.0
-        for i in range(n_st):
-            acc += b[i] * stages[i, m]
-        s[m] += h * acc
+    rk_update(s, h, b, stages, N_STATE)
 
 
 @jit
@@ -75,11 +71,7 @@ def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc
                                      cc, pn, dxc, info)
         plant_rhs(tmp[:N_STATE], u, pc, stages[i, :N_STATE])
         stages[i, N_STATE:] = dxc
-    for m in range(nz):
-        acc = 0.0
-        for i in range(n_st):
-            acc += b[i] * stages[i, m]
-        z[m] += h * acc
+    rk_update(z, h, b, stages, nz)
 
 
 @jit

@@ -52,3 +52,13 @@ def rk_combine(y, h, a_row, stages, n_prev, n, out):
         for j in range(n_prev):
             acc += a_row[j] * stages[j, m]
         out[m] = y[m] + h * acc
+
+
+@jit
+def rk_update(y, h, b, stages, n):
+    """``y[:n] += h Σ_i b[i] stages[i, :n]`` (the step's final combination)."""
+    for m in range(n):
+        acc = 0.0
+        for j in range(b.shape[0]):
+            acc += b[j] * stages[j, m]
+        y[m] += h * acc
