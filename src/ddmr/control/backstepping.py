@@ -51,8 +51,15 @@ class Backstepping:
 
 @jit
 def wrap_angle(a):
-    """Wrap an angle [rad] into (−π, π]."""
-    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+    """Wrap an angle [rad] into (−π, π]; angles already in range come back unchanged."""
+    if -math.pi < a <= math.pi:
+        return a
+    r = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi) + 0.5)
+    if r <= -math.pi:
+        r += 2.0 * math.pi
+    elif r > math.pi:
+        r -= 2.0 * math.pi
+    return r
 
 
 @jit

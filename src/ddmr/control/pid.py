@@ -86,6 +86,13 @@ class PIDVelocity(VelocityLoop):
         t_i = g.kp / g.ki if g.kp > 0 else 1.0
         return math.sqrt(t_i * g.kd / g.kp) if (g.kd > 0 and g.kp > 0) else t_i
 
+    def shortest_time_constant_s(self) -> float:
+        """The smallest of ``τ_d`` and (with anti-windup and integral action) ``T_t`` [s]."""
+        taus = [self.derivative_filter_s]
+        if self.anti_windup:
+            taus += [self._tracking_time(g) for g in (self.linear, self.angular)]
+        return min(taus)
+
     def kernel_params(self, nominal: Plant) -> dict[str, float]:
         aw = 1.0 if self.anti_windup else 0.0
         return dict(kp_v=self.linear.kp, ki_v=self.linear.ki, kd_v=self.linear.kd,

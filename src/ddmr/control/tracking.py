@@ -81,10 +81,11 @@ class TrackingController:
                                 **self.velocity.kernel_params(nominal))
 
     def sample_period_limit_s(self) -> float:
-        """Smallest filter time constant: a sampled loop's period must not exceed it."""
+        """Smallest filter or anti-windup time constant: a sampled loop's period must not exceed it
+        (forward Euler on ``ẋ = −x/τ`` is stable only for ``T < 2τ``; ``T <= τ`` keeps it monotone)."""
         v = self.velocity
         if isinstance(v, PIDVelocity):
-            return v.derivative_filter_s
+            return v.shortest_time_constant_s()
         taus = [v.equivalent_filter_s]
         if v.error_rate == "filter" and v.input_level == "voltage":
             taus.append(v.error_filter_s)

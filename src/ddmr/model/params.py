@@ -103,8 +103,7 @@ class RobotParams:
 
     def with_payload(self, mass_kg: float) -> RobotParams:
         """The robot with a point payload [kg] at the chassis' centre of mass (adds to ``m_c``)."""
-        if not (math.isfinite(mass_kg) and mass_kg >= 0):
-            raise ValueError(f"`payload mass_kg` must be finite and >= 0 [kg], got {mass_kg!r}.")
+        _check(Payload(mass_kg=mass_kg), "mass_kg", nonneg=True, unit="kg")
         return dataclasses.replace(self, chassis_mass_kg=self.chassis_mass_kg + mass_kg)
 
 

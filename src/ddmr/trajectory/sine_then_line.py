@@ -17,9 +17,10 @@ from .base import FlatOutputs, Trajectory, _const
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class SineThenLine(Trajectory):
-    """Sinusoid ``y = A sin(x / λ)`` travelled at ``ẋ = speed`` until ``switch_time_s``, then a line.
+    """``x = c t``, ``y = A sin t`` until ``switch_time_s``, then the line ``y = 0`` at ``ẋ = c``.
 
-    The defaults (amplitude 1 m, ``x`` speed 1 m/s, switch at 2π s) are the paper's.
+    The defaults (amplitude ``A`` = 1 m, ``x`` speed ``c`` = 1 m/s, switch at 2π s) are the
+    paper's. The path is continuous only if ``switch_time_s`` is a multiple of π.
 
     Examples
     --------
