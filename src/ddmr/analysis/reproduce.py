@@ -38,7 +38,7 @@ SCENARIOS = ("nominal", "payload")
 DURATION_S = 20.0
 PAYLOAD = Payload(mass_kg=1.0, time_s=5.0)
 CONTROL_PERIOD_S = 1e-3
-SUBSTEPS = 2
+SUBSTEPS = 4
 TRANSITION_S = 2.0 * math.pi
 
 ASSUMPTIONS = [

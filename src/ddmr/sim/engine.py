@@ -127,7 +127,7 @@ def _check_positive(name, value):
 
 
 def simulate(plant: Plant, controller: TrackingController, trajectory: Trajectory, *,
-             duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 2,
+             duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 4,
              mode: str = "sampled", integrator: str = "rk4", payload: Payload | None = None,
              initial_state=None, nominal_plant: Plant | None = None) -> SimResult:
     """Simulate the closed loop.
@@ -145,8 +145,9 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     control_period_s : float
         Sample period of the controller [s] (default 1 ms, 1 kHz); the logging interval.
     substeps : int
-        Integrator steps per control period (default 2: a 0.5 ms step against the
-        motors' 0.9 ms electrical time constant).
+        Integrator steps per control period (default 4: a 0.25 ms RK4 step against the
+        motors' 0.9 ms electrical time constant; at 0.5 ms RK4's error on that mode is
+        already ~1e-3 per step, see ``tests/sim/test_sampled_stability.py``).
     mode : {"sampled", "continuous"}
         Zero-order-hold digital controller, or controller evaluated at every stage.
     integrator : str
