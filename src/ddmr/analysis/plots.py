@@ -15,7 +15,7 @@ from ..sim.result import SimResult  # noqa: E402
 
 STYLE = {"pid": dict(color="tab:blue", lw=1.4, zorder=3), "smc": dict(color="tab:red", lw=1.0, alpha=0.75, zorder=2)}
 LABEL = {"pid": "KBBC + PID", "smc": "KBBC + SMC"}
-REF_STYLE = dict(color="black", lw=1.0, ls="--", label="reference")
+REF_STYLE = dict(color="black", lw=1.0, ls="--", label="reference", zorder=4)
 
 # (paper figure number, file stem, signal, y label, title) for each scenario
 _TIME_FIGS = [
@@ -48,7 +48,7 @@ def plot_paths(runs: Mapping[str, SimResult], path: Path, title: str, *, note: s
     """Reference path and the driven paths in the x-y plane."""
     fig, ax = plt.subplots(figsize=(9.0, 3.6))
     first = next(iter(runs.values()))
-    ax.plot(first["x_r"], first["y_r"], **{**REF_STYLE, "zorder": 4})
+    ax.plot(first["x_r"], first["y_r"], **REF_STYLE)
     if not reference_only:
         for name, r in runs.items():
             ax.plot(r["x"], r["y"], label=LABEL.get(name, name), **STYLE.get(name, {}))
