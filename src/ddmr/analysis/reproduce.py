@@ -125,14 +125,14 @@ def check_claims(runs: dict[tuple[str, str], SimResult], metrics: dict) -> list[
     start = (_window_iae(p, 0, 2), _window_iae(s, 0, 2))
     trans = (_window_iae(p, TRANSITION_S, TRANSITION_S + 2), _window_iae(s, TRANSITION_S, TRANSITION_S + 2))
     add("SMC reduces the errors faster at the start and at the transition (t = 2π s).",
-        "∫|position error| dt over 0-2 s: PID {:.4g}, SMC {:.4g} m s; over 2π to 2π+2 s: PID {:.4g}, SMC {:.4g} m s".format(
+        "∫ (position error) dt over 0-2 s: PID {:.4g}, SMC {:.4g} m s; over 2π to 2π+2 s: PID {:.4g}, SMC {:.4g} m s".format(
             *start, *trans),
         start[1] < start[0] and trans[1] < trans[0])
 
     pk = {c: max(m["nominal", c]["tau_R_peak_nm"], m["nominal", c]["tau_L_peak_nm"]) for c in LOOPS}
     pkp = {c: max(m["payload", c]["tau_R_peak_nm"], m["payload", c]["tau_L_peak_nm"]) for c in LOOPS}
     add("SMC's peak wheel torques are lower than PID's.",
-        "peak |τ| nominal: PID {:.3g}, SMC {:.3g} N m; with payload: PID {:.3g}, SMC {:.3g} N m".format(
+        "peak wheel torque magnitude, nominal: PID {:.3g}, SMC {:.3g} N m; with payload: PID {:.3g}, SMC {:.3g} N m".format(
             pk["pid"], pk["smc"], pkp["pid"], pkp["smc"]),
         pk["smc"] < pk["pid"] and pkp["smc"] < pkp["pid"])
 
