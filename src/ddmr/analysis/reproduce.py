@@ -227,7 +227,7 @@ Assumptions (the paper leaves these open):
 ```
 
 {sat_note}.
-{"With the paper's gains a 1 kHz sampled loop is not what Simulink simulated: the PID's ω loop (K_d = 2.55 through a 5 ms derivative filter) is unstable when sampled, so the wheels chatter between the ±12 V limits and the robot trails the path; the SMC's switching term, Γ/b = 4.7 N m at the torque level, chatters against the limit too. `ddmr reproduce --gains tuned` runs a second gain set (PID K_d = 0.25; SMC boundary layer φ = 0.2) that tracks at 1 kHz; see docs/gains.md." if gains == "paper" else "The paper's gains misbehave at 1 kHz (see `ddmr reproduce` with the default gains); the tuned set is documented in docs/gains.md."}
+{"With the paper's gains a 1 kHz sampled loop is not what Simulink simulated: the PID's ω loop (K_d = 2.55 through a 5 ms derivative filter) is unstable when sampled, so the wheels chatter between the ±12 V limits and the robot trails the path; the SMC's switching term, Γ/b = 4.7 N m at the torque level, chatters against the limit too. `ddmr reproduce --gains tuned` runs a second gain set (PID 20/65/0.05; SMC α = 100 with a boundary layer φ = 1) that tracks at 1 kHz, also with a 4096-count encoder or one sample of delay; see docs/gains.md." if gains == "paper" else "The paper's gains misbehave at 1 kHz (see `ddmr reproduce` with the default gains); the tuned set is documented in docs/gains.md."}
 
 ## The paper's literal SMC surface at the voltage level
 

@@ -17,7 +17,7 @@ from .sliding_mode import SlidingModeVelocity, smc_velocity
 
 LOOP_PID = 0
 LOOP_SMC = 1
-N_CTRL_STATE = 6
+N_CTRL_STATE = 8   # loop states 0-5; 6, 7: the previous (limited) v_c, ω_c
 INFO_LABELS = ("e_x", "e_y", "e_theta", "v_c", "omega_c", "sigma_1", "sigma_2", "lyapunov")
 
 
@@ -48,6 +48,13 @@ class ControllerConsts(NamedTuple):
     rate_filter: float = 0.0
     voltage_level: float = 0.0
     tau_e: float = 1.0
+    limits: float = 0.0             # 1: apply the command limits below
+    v_max: float = math.inf
+    a_v_max: float = math.inf
+    w_max: float = math.inf
+    a_w_max: float = math.inf
+    wheel_max: float = math.inf
+    period: float = 1.0             # control period [s], for the acceleration limits
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
@@ -72,12 +79,20 @@ class TrackingController:
     def name(self) -> str:
         return self.velocity.name
 
-    def consts(self, nominal: Plant) -> ControllerConsts:
-        """Constants for the kernels, with ``nominal`` the plant the controller believes in."""
+    def consts(self, nominal: Plant, *, limits=None, period_s: float = 1.0) -> ControllerConsts:
+        """Constants for the kernels, with ``nominal`` the plant the controller believes in,
+        optional :class:`ddmr.sim.disturbances.CommandLimits` and the control period [s]."""
         loop = LOOP_PID if isinstance(self.velocity, PIDVelocity) else LOOP_SMC
         k = self.kinematic
+        extra = {}
+        if limits is not None and limits.active:
+            extra = dict(limits=1.0, v_max=limits.linear_x_max_velocity,
+                         a_v_max=limits.linear_x_max_acceleration,
+                         w_max=limits.angular_z_max_velocity,
+                         a_w_max=limits.angular_z_max_acceleration,
+                         wheel_max=limits.wheel_max_velocity)
         return ControllerConsts(loop=loop, k1=k.k1, k2=k.k2, k3=k.k3,
-                                u_max=nominal.input_limit,
+                                u_max=nominal.input_limit, period=period_s, **extra,
                                 **self.velocity.kernel_params(nominal))
 
     def sample_period_limit_s(self) -> float:
@@ -93,14 +108,45 @@ class TrackingController:
 
 
 @jit
+def _clip(x, lo, hi):
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@jit
+def limit_commands(vc, wc, v_prev, w_prev, cc, pn):
+    """``(v_c, ω_c)`` after the limits of ``cc``: velocities first (each channel, then both
+    scaled to the wheel-speed limit), then accelerations (as ROS's speed limiter orders them).
+    The acceleration limits win: on their way to a new command the wheels may briefly pass
+    the wheel-speed limit."""
+    vc = _clip(vc, -cc.v_max, cc.v_max)
+    wc = _clip(wc, -cc.w_max, cc.w_max)
+    fastest = max(abs(vc + pn.L * wc), abs(vc - pn.L * wc)) / pn.R
+    if fastest > cc.wheel_max:
+        scale = cc.wheel_max / fastest
+        vc *= scale
+        wc *= scale
+    dv = cc.a_v_max * cc.period
+    dw = cc.a_w_max * cc.period
+    return _clip(vc, v_prev - dv, v_prev + dv), _clip(wc, w_prev - dw, w_prev + dw)
+
+
+@jit
 def controller_eval(s, xc, ref, cc, pn, dxc, info):
     """Evaluate the cascade: returns the raw wheel commands ``(u_R, u_L)``.
 
-    Writes the controller state's rates into ``dxc`` (6,) and :data:`INFO_LABELS` into
+    Writes the controller state's rates into ``dxc`` (8,) and :data:`INFO_LABELS` into
     ``info`` (8,). ``pn`` is the nominal plant's :class:`PlantConsts`.
     """
     ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
         s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
+    if cc.limits > 0.0:
+        vc, wc = limit_commands(vc, wc, xc[6], xc[7], cc, pn)
+        # the previous command, advanced exactly to this one by the sampled Euler update
+        dxc[6] = (vc - xc[6]) / cc.period
+        dxc[7] = (wc - xc[7]) / cc.period
+    else:
+        dxc[6] = 0.0
+        dxc[7] = 0.0
     e_v = vc - s[V]
     e_w = wc - s[OMEGA]
     if cc.loop == LOOP_PID:
@@ -120,7 +166,8 @@ def controller_eval(s, xc, ref, cc, pn, dxc, info):
 
 @jit
 def controller_init(s, ref, cc, xc):
-    """Initial controller state: integrators and ``û_eq`` at 0, filters at the first error."""
+    """Initial controller state: integrators and ``û_eq`` at 0, filters at the first error,
+    the previous command at the measured velocity."""
     ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
         s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
     for j in range(N_CTRL_STATE):
@@ -133,6 +180,8 @@ def controller_init(s, ref, cc, xc):
     else:
         xc[4] = e_v
         xc[5] = e_w
+    xc[6] = s[V]
+    xc[7] = s[OMEGA]
 
 
 def initial_controller_state(controller: TrackingController, nominal: Plant, state, ref) -> np.ndarray:

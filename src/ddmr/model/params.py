@@ -101,10 +101,23 @@ class RobotParams:
                 + 2.0 * self.wheel_mass_kg * self.half_track_m ** 2
                 + 2.0 * self.wheel_inertia_diameter_kgm2)
 
-    def with_payload(self, mass_kg: float) -> RobotParams:
-        """The robot with a point payload [kg] at the chassis' centre of mass (adds to ``m_c``)."""
-        _check(Payload(mass_kg=mass_kg), "mass_kg", nonneg=True, unit="kg")
-        return dataclasses.replace(self, chassis_mass_kg=self.chassis_mass_kg + mass_kg)
+    def with_payload(self, mass_kg: float, offset_m: float = 0.0) -> RobotParams:
+        """The robot with a point payload [kg] on the chassis, ``offset_m`` [m] ahead of its
+        centre of mass (0: at it, which adds ``m_p`` to ``m_c`` and ``m_p d²`` to ``I``).
+
+        The payload joins the chassis: ``m_c' = m_c + m_p``, the centre of mass moves to
+        ``d' = (m_c d + m_p (d + δ)) / m_c'`` and ``I_c`` gains the parallel-axis terms.
+        """
+        Payload(mass_kg=mass_kg, offset_m=offset_m)      # validates both
+        if offset_m == 0.0:
+            return dataclasses.replace(self, chassis_mass_kg=self.chassis_mass_kg + mass_kg)
+        m_c, d = self.chassis_mass_kg, self.com_offset_m
+        m_new = m_c + mass_kg
+        d_new = (m_c * d + mass_kg * (d + offset_m)) / m_new
+        i_c = (self.chassis_inertia_kgm2 + m_c * (d - d_new) ** 2
+               + mass_kg * (d + offset_m - d_new) ** 2)
+        return dataclasses.replace(self, chassis_mass_kg=m_new, com_offset_m=d_new,
+                                   chassis_inertia_kgm2=i_c)
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
@@ -165,14 +178,18 @@ class MotorParams:
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class Payload:
-    """A point mass put on the chassis' centre of mass at ``time_s``; the controller is not told.
+    """A point mass put on the chassis at ``time_s``; the controller is not told.
 
-    Velocities are continuous through the event (the mass is placed moving with the robot).
+    ``offset_m`` places it that far ahead of the chassis' centre of mass (along the robot's
+    x axis; default 0, at the centre of mass). Velocities are continuous through the event
+    (the mass is placed moving with the robot).
     """
 
     mass_kg: float = 1.0
     time_s: float = 5.0
+    offset_m: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self, "mass_kg", nonneg=True, unit="kg")
         _check(self, "time_s", nonneg=True, unit="s")
+        _check(self, "offset_m", unit="m")

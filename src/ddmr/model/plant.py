@@ -1,8 +1,11 @@
 """The plant: body dynamics, kinematics and one of two actuator models.
 
-State (always 7 entries inside the kernels, named by :data:`STATE_LABELS`)::
+State (named by :data:`STATE_LABELS`)::
 
     s = (x_m, y_m, theta_rad, v_m_s, omega_rad_s, i_R_a, i_L_a)
+
+Inside the kernels an eighth entry, the odometer ``∫ v dt`` [m], rides along: with ``θ``
+it gives the wheel angles ``φ_R,L = (odo ± L θ)/R`` that encoders measure.
 
 With :class:`DCMotors` the input is the pair of armature voltages ``(u_R, u_L)`` [V],
 saturated at ``±U_max``. With :class:`IdealTorque` (a current-controlled drive) the input
@@ -23,10 +26,10 @@ from .kinematics import pose_rates, wheel_speeds
 from .motor import current_rate, saturate
 from .params import MotorParams, RobotParams, _check
 
-X, Y, THETA, V, OMEGA, I_R, I_L = range(7)
+X, Y, THETA, V, OMEGA, I_R, I_L, ODO = range(8)
 STATE_LABELS = ("x", "y", "theta", "v", "omega", "i_R", "i_L")
 STATE_UNITS = ("m", "m", "rad", "m/s", "rad/s", "A", "A")
-N_STATE = 7
+N_STATE = 8     # kernel state: the 7 above and the odometer
 
 ACTUATOR_DC = 0
 ACTUATOR_TORQUE = 1
@@ -122,9 +125,9 @@ class Plant:
     def motor(self) -> MotorParams | None:
         return self.actuator.motor if self.is_dc else None
 
-    def with_payload(self, mass_kg: float) -> Plant:
-        """This plant with ``mass_kg`` added at the chassis' centre of mass."""
-        return dataclasses.replace(self, robot=self.robot.with_payload(mass_kg))
+    def with_payload(self, mass_kg: float, offset_m: float = 0.0) -> Plant:
+        """This plant with ``mass_kg`` added ``offset_m`` ahead of the chassis' centre of mass."""
+        return dataclasses.replace(self, robot=self.robot.with_payload(mass_kg, offset_m))
 
     def consts(self) -> PlantConsts:
         """The flat constants the compiled kernels use."""
@@ -153,7 +156,7 @@ def drive_torques(s, u, c):
 
 @jit
 def plant_rhs(s, u, c, out):
-    """Write ``ds/dt`` of the 7-entry state into ``out`` for the input ``u`` (2,), held.
+    """Write ``ds/dt`` of the kernel state (8,) into ``out`` for the input ``u`` (2,), held.
 
     ``u`` is the raw command; saturation (``±c.u_max``) is applied here.
     """
@@ -169,6 +172,7 @@ def plant_rhs(s, u, c, out):
     else:
         out[I_R] = 0.0
         out[I_L] = 0.0
+    out[ODO] = s[V]
 
 
 def plant_derivative(state, u, plant: Plant) -> np.ndarray:

@@ -22,8 +22,10 @@ from .._jit import jit
 from ..control.tracking import INFO_LABELS, N_CTRL_STATE, TrackingController, controller_eval, controller_init
 from ..model.motor import saturate
 from ..model.params import Payload
-from ..model.plant import ACTUATOR_DC, I_L, I_R, N_STATE, OMEGA, STATE_LABELS, V, Plant, drive_torques, plant_rhs
+from ..model.plant import (I_L, I_R, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V, Plant, PlantConsts,
+                           drive_torques, plant_rhs)
 from ..trajectory.base import REF_LABELS, Trajectory
+from .disturbances import Disturbances
 from .integrators import get_integrator, rk_combine, rk_update
 from .result import SimResult, Status
 
@@ -75,12 +77,42 @@ def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc
 
 
 @jit
-def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
-                pc_pre, pc_post, k_payload, pn, cc, log):
-    """Simulate ``n_steps`` control periods from ``z`` = (plant 7, controller 6).
+def _phase_consts(row):
+    return PlantConsts(int(row[0]), row[1], row[2], row[3], row[4], row[5], row[6], row[7],
+                       row[8], row[9], row[10], row[11])
 
-    Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written; fewer than
-    ``n_steps + 1`` means the run diverged.
+
+@jit
+def _measure(s, k, noise, cpr, counts, period, pn, out):
+    """What the controller sees at sample ``k``: the state, with noise and encoder velocities.
+
+    ``counts`` (2,) holds the previous encoder counts and is updated.
+    """
+    for j in range(N_STATE):
+        out[j] = s[j]
+    for j in range(5):
+        out[j] += noise[k, j]
+    if cpr > 0:
+        step = 2.0 * math.pi / cpr
+        c_r = math.floor((s[ODO] + pn.L * s[THETA]) / pn.R / step)
+        c_l = math.floor((s[ODO] - pn.L * s[THETA]) / pn.R / step)
+        if k > 0:
+            w_r = (c_r - counts[0]) * step / period
+            w_l = (c_l - counts[1]) * step / period
+            out[V] = 0.5 * pn.R * (w_r + w_l) + noise[k, 3]
+            out[OMEGA] = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[k, 4]
+        counts[0] = c_r
+        counts[1] = c_l
+
+
+@jit
+def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
+                phases, phase_step, pn, cc, noise, cpr, delay, log):
+    """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
+
+    ``phases[p]`` are the plant constants from control step ``phase_step[p]`` on (payload
+    events). Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written;
+    fewer than ``n_steps + 1`` means the run diverged.
     """
     h = period / substeps
     n_st = b.shape[0]
@@ -90,20 +122,34 @@ def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
     dxc = np.empty(N_CTRL_STATE)
     info = np.empty(8)
     u = np.empty(2)
+    meas = np.empty(N_STATE)
+    counts = np.zeros(2)
+    queue = np.zeros((delay + 1, 2))
+    phase = 0
+    pc = _phase_consts(phases[0])
     for k in range(n_steps + 1):
-        pc = pc_post if k >= k_payload else pc_pre
+        while phase + 1 < phase_step.shape[0] and k >= phase_step[phase + 1]:
+            phase += 1
+            pc = _phase_consts(phases[phase])
         r = ref[2 * substeps * k]
         s = z[:N_STATE]
-        u_r, u_l = controller_eval(s, z[N_STATE:], r, cc, pn, dxc, info)
-        u[0] = u_r
-        u[1] = u_l
+        _measure(s, k, noise, cpr, counts, period, pn, meas)
+        u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
+        queue[k % (delay + 1), 0] = u_r
+        queue[k % (delay + 1), 1] = u_l
+        if k >= delay:
+            u[0] = queue[(k - delay) % (delay + 1), 0]
+            u[1] = queue[(k - delay) % (delay + 1), 1]
+        else:
+            u[0] = 0.0
+            u[1] = 0.0
         row = log[k]
         row[0] = k * period
         row[1:6] = r[:5]
-        row[6:13] = s
+        row[6:13] = s[:7]
         row[13:21] = info
-        row[21] = saturate(u_r, pc.u_max)
-        row[22] = saturate(u_l, pc.u_max)
+        row[21] = saturate(u[0], pc.u_max)
+        row[22] = saturate(u[1], pc.u_max)
         row[23], row[24] = drive_torques(s, u, pc)
         if k == n_steps:
             return k + 1
@@ -129,7 +175,8 @@ def _check_positive(name, value):
 def simulate(plant: Plant, controller: TrackingController, trajectory: Trajectory, *,
              duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 4,
              mode: str = "sampled", integrator: str = "rk4", payload: Payload | None = None,
-             initial_state=None, nominal_plant: Plant | None = None) -> SimResult:
+             disturbances: Disturbances | None = None, initial_state=None,
+             nominal_plant: Plant | None = None) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -154,7 +201,11 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         A key of :data:`ddmr.sim.integrators.INTEGRATORS` (default ``"rk4"``).
     payload : Payload, optional
         Mass put on the chassis at ``payload.time_s`` (applied at the first control
-        sample at or after it); the controller is not told.
+        sample at or after it); the controller is not told. Shorthand for one entry of
+        ``disturbances.payloads``.
+    disturbances : Disturbances, optional
+        Payloads, measurement noise, encoders, delay, command limits. All but payloads
+        need ``mode="sampled"``.
     initial_state : array_like, optional
         ``plant.n_state`` values; default: at rest at the origin, heading 0.
     nominal_plant : Plant, optional
@@ -196,6 +247,13 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
             "filter is then unstable. Raise the filter time constant or the control rate.")
     if payload is not None and not isinstance(payload, Payload):
         raise TypeError(f"`payload` must be a Payload, got {type(payload).__name__}.")
+    dist = Disturbances() if disturbances is None else disturbances
+    if not isinstance(dist, Disturbances):
+        raise TypeError(f"`disturbances` must be Disturbances, got {type(dist).__name__}.")
+    if mode == "continuous" and dist.needs_sampled_mode:
+        raise ValueError(f"`disturbances` {', '.join(dist.needs_sampled_mode)} need mode='sampled', "
+                         "got mode='continuous'.")
+    payloads = dist.payloads + ((payload,) if payload is not None else ())
     nominal = plant if nominal_plant is None else nominal_plant
     if nominal.is_dc != plant.is_dc:
         raise ValueError("`nominal_plant` must have the same actuator kind as `plant`.")
@@ -210,44 +268,62 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         s0[: plant.n_state] = init
     h = control_period_s / substeps
     ref = trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (h / 2.0))
-    if payload is None or payload.mass_kg == 0.0:
-        k_payload, post = n_steps + 1, plant
-    else:
-        k_payload = int(math.ceil(payload.time_s / control_period_s - 1e-9))
-        post = plant.with_payload(payload.mass_kg)
-    cc = controller.consts(nominal)
+    phase_steps, plants = _payload_phases(plant, payloads, control_period_s)
+    cc = controller.consts(nominal, limits=dist.limits, period_s=float(control_period_s))
     pn = nominal.consts()
     z = np.zeros(N_STATE + N_CTRL_STATE)
     z[:N_STATE] = s0
     controller_init(z[:N_STATE], ref[0], cc, z[N_STATE:])
     log = np.full((n_steps + 1, len(_LOG_LABELS)), np.nan)
+    noise = np.zeros((n_steps + 1, 5))
+    if dist.noise is not None and any(dist.noise.std):
+        noise[:] = np.random.default_rng(dist.noise.seed).standard_normal((n_steps + 1, 5)) * dist.noise.std
     wall = time.perf_counter()
     rows = _run_kernel(z, ref, n_steps, substeps, float(control_period_s), mode == "continuous",
-                       tab.a, tab.b, tab.c, plant.consts(), post.consts(), k_payload, pn, cc, log)
+                       tab.a, tab.b, tab.c, np.array([p.consts() for p in plants], dtype=float),
+                       np.array(phase_steps, dtype=np.int64), pn, cc, noise,
+                       int(dist.encoder_counts_per_rev or 0), int(dist.delay_samples), log)
     wall = time.perf_counter() - wall
     status = Status.OK if rows == n_steps + 1 else Status.DIVERGED
     log = log[:rows]
     signals = {name: log[:, j].copy() for j, name in enumerate(_LOG_LABELS)}
     if not plant.is_dc:
         del signals["i_R"], signals["i_L"]
-    _derived_signals(signals, plant, payload, k_payload, control_period_s)
+    _derived_signals(signals, plant, plants, phase_steps)
     meta = dict(plant=plant, controller=controller, trajectory=trajectory, mode=mode,
                 control_period_s=control_period_s, substeps=substeps, integrator=integrator,
-                payload=payload, duration_s=n_steps * control_period_s, wall_time_s=wall,
+                payload=payloads[0] if payloads else None, payloads=payloads, disturbances=dist,
+                duration_s=n_steps * control_period_s, wall_time_s=wall,
                 ddmr_version=__version__, nominal_plant=nominal)
     return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
                      diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
 
 
-def _derived_signals(sig, plant, payload, k_payload, period):
+def _payload_phases(plant: Plant, payloads, period: float):
+    """Control steps at which the plant changes, and the plant from each on (in time order)."""
+    steps, plants = [0], [plant]
+    for p in sorted(payloads, key=lambda p: p.time_s):
+        if p.mass_kg == 0.0:
+            continue
+        k = int(math.ceil(p.time_s / period - 1e-9))
+        plant = plant.with_payload(p.mass_kg, p.offset_m)
+        if k == steps[-1]:
+            plants[-1] = plant
+        else:
+            steps.append(k)
+            plants.append(plant)
+    return steps, plants
+
+
+def _derived_signals(sig, plant, plants, phase_steps):
     sig["ex_world"] = sig["x_r"] - sig["x"]
     sig["ey_world"] = sig["y_r"] - sig["y"]
     sig["position_error"] = np.hypot(sig["ex_world"], sig["ey_world"])
     if plant.is_dc:
         sig["power"] = sig["u_R"] * sig["i_R"] + sig["u_L"] * sig["i_L"]
-    mass = np.full(sig["t"].shape, plant.robot.total_mass_kg)
-    if payload is not None:
-        mass[k_payload:] += payload.mass_kg
+    mass = np.empty(sig["t"].shape)
+    for k, p in zip(phase_steps, plants):
+        mass[k:] = p.robot.total_mass_kg
     sig["mass"] = mass
 
 
@@ -319,7 +395,7 @@ def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
     if payload is None:
         t_pay, post = math.inf, plant
     else:
-        t_pay, post = payload.time_s, plant.with_payload(payload.mass_kg)
+        t_pay, post = payload.time_s, plant.with_payload(payload.mass_kg, payload.offset_m)
     out = np.full((t.shape[0], N_STATE), np.nan)
     rows = _replay_kernel(t, u, plant.consts(), post.consts(), float(t_pay), float(max_step_s),
                           tab.a, tab.b, out)
