@@ -1,4 +1,4 @@
-"""Command line: ``ddmr plant`` (replay wheel inputs) and ``ddmr reproduce`` (the paper's study).
+"""Command line: ``ddmr init | validate | run | schema | reproduce | plant``.
 
 User errors print one line, ``ddmr: error: ...``, to stderr and exit with status 2; no
 traceback, and no output file is left behind (outputs are written to a temporary
@@ -119,6 +119,61 @@ def _cmd_plant(args) -> int:
     return 0
 
 
+def _scenario_error(exc) -> UserError:
+    return UserError("\n".join(f"ddmr: error: {p}" for p in exc.problems)[len("ddmr: error: "):])
+
+
+def _cmd_init(args) -> int:
+    from importlib import resources
+    path = Path(args.path)
+    if path.exists() and not args.force:
+        raise UserError(f"{path} exists; use --force to overwrite it")
+    template = (resources.files("ddmr") / "scenarios" / "paper_nominal_pid.toml").read_text()
+    _write_atomic(path, template)
+    print(f"wrote {path} (the paper's nominal run, KBBC + PID); run it with: ddmr run {path}")
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from .scenario import ScenarioError, load_scenario
+    failed = 0
+    for name in args.files:
+        try:
+            load_scenario(name)
+        except ScenarioError as exc:
+            failed += 1
+            for problem in exc.problems:
+                print(f"ddmr: error: {problem}", file=sys.stderr)
+        else:
+            print(f"{name}: ok")
+    return EXIT_USAGE if failed else 0
+
+
+def _cmd_run(args) -> int:
+    from .analysis.run import run_scenario, summary_table
+    from .scenario import ScenarioError, load_scenario
+    try:
+        scenario = load_scenario(args.file, args.set)
+    except ScenarioError as exc:
+        raise _scenario_error(exc) from None
+    out = Path(args.out) if args.out else Path("ddmr-runs") / (scenario.name or Path(args.file).stem)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out exists and is not a directory: {out}")
+    _, metrics, meta = run_scenario(scenario, out)
+    print(summary_table(metrics, meta))
+    print(f"\nwrote {out}/")
+    if meta["status"] != "ok":
+        print(f"ddmr: error: {args.file}: {meta['reason']}", file=sys.stderr)
+        return EXIT_DIVERGED
+    return 0
+
+
+def _cmd_schema(args) -> int:
+    from .scenario.docs import json_schema, markdown
+    print(markdown() if args.markdown else json_schema())
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from .analysis.reproduce import reproduce
     out = Path(args.out)
@@ -155,6 +210,23 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--gains", choices=("paper", "tuned"), default="paper",
                    help="paper: Table A2 (default); tuned: retuned for a 1 kHz sampled loop")
     r.set_defaults(func=_cmd_reproduce)
+    i = sub.add_parser("init", help="write a commented example scenario (the paper's nominal run)")
+    i.add_argument("path", nargs="?", default="scenario.toml", metavar="PATH",
+                   help="where to write it (default scenario.toml)")
+    i.add_argument("--force", action="store_true", help="overwrite an existing file")
+    i.set_defaults(func=_cmd_init)
+    v = sub.add_parser("validate", help="check scenario files and report every problem in each")
+    v.add_argument("files", nargs="+", metavar="FILE")
+    v.set_defaults(func=_cmd_validate)
+    u = sub.add_parser("run", help="run one scenario into a results directory")
+    u.add_argument("file", metavar="FILE")
+    u.add_argument("--out", metavar="DIR", help="results directory (default ./ddmr-runs/NAME)")
+    u.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key, e.g. --set controller.pid.kp=50 (TOML value; repeatable)")
+    u.set_defaults(func=_cmd_run)
+    sc = sub.add_parser("schema", help="print the scenario JSON Schema")
+    sc.add_argument("--markdown", action="store_true", help="print the key reference (docs/scenarios.md) instead")
+    sc.set_defaults(func=_cmd_schema)
     return parser
 
 

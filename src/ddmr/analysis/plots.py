@@ -130,3 +130,49 @@ def plot_position_error_settings(runs: Mapping[str, SimResult], path: Path, titl
     first = next(iter(runs.values()))
     pay = first.meta.get("payload")
     return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)
+
+
+RUN_FIGURES = {
+    "path": None,
+    "errors": [("e_x", "$e_x$ [m]", None), ("e_y", "$e_y$ [m]", None), ("e_theta", r"$e_\theta$ [rad]", None)],
+    "velocities": [("v", "$v$ [m/s]", ("v_c", "v_r")), ("omega", r"$\omega$ [rad/s]", ("omega_c", "omega_r"))],
+    "wheels": [("u_R", "wheel command", ("u_L",)), ("tau_R", r"$\tau$ [N m]", ("tau_L",)),
+               ("i_R", "current [A]", ("i_L",))],
+}
+
+
+def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: str | None = None) -> list[Path]:
+    """Figures of one run: ``path``, ``errors``, ``velocities``, ``wheels`` (PNG)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    events = [p.time_s for p in result.meta.get("payloads", ())]
+    for name in which:
+        if name == "path":
+            paths.append(plot_paths({title: result}, out_dir / "path.png", f"Path vs reference - {title}",
+                                    note=note))
+            continue
+        panels = [p for p in RUN_FIGURES[name] if p[0] in result.signals]
+        fig, axes = plt.subplots(len(panels), 1, figsize=(8.0, 2.4 * len(panels) + 0.6), sharex=True,
+                                 squeeze=False)
+        for ax, (sig, ylabel, extra) in zip(axes[:, 0], panels):
+            if sig == "u_R":
+                ylabel = "voltage [V]" if "i_R" in result.signals else "torque command [N m]"
+            ax.plot(result.t_s, result[sig], lw=1.1, label=sig)
+            for other in extra or ():
+                style = dict(ls="--", lw=1.0, color="black") if other.endswith("_r") else dict(lw=1.0)
+                ax.plot(result.t_s, result[other], label=other, **style)
+            for t in events:
+                ax.axvline(t, color="tab:green", ls=":", lw=1.3)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="best", fontsize=7)
+        axes[-1, 0].set_xlabel("t [s]")
+        axes[0, 0].set_title(f"{name} - {title}" + (" (dotted: payload events)" if events else ""))
+        if note:
+            fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35")
+        fig.tight_layout(rect=(0, 0.02 if note else 0, 1, 1))
+        path = out_dir / f"{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

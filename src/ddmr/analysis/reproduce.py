@@ -1,7 +1,8 @@
 """The paper's whole study (SPEC §4): four runs, metrics, Figs 4-21 and the claims checked.
 
 Runs: {nominal, payload (1 kg at 5 s)} x {KBBC+PID, KBBC+SMC}, 20 s, from rest at the
-origin, on the sine-then-line reference. The *main* setting, whose runs go into
+origin, on the sine-then-line reference: the shipped scenario files
+``ddmr/scenarios/paper_{nominal,payload}_{pid,smc}.toml``. The *main* setting, whose runs go into
 ``metrics.json`` and the figures, is the continuous-time controller for the paper's
 gains (Simulink's continuous blocks, the paper's most likely setting) and the 1 kHz
 sampled controller for the tuned gains (they were tuned for it). ``reproduction.md``
@@ -17,28 +18,23 @@ import json
 import math
 import shutil
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from .. import __version__
-from ..control.backstepping import Backstepping
 from ..control.gains import LOOPS, make_controller
-from ..control.sliding_mode import SlidingModeVelocity
-from ..control.tracking import TrackingController
-from ..model.params import MOTOR_ASSUMPTION_NOTE, Payload
-from ..model.plant import Plant
-from ..sim.engine import simulate
+from ..model.params import MOTOR_ASSUMPTION_NOTE
+from ..scenario.build import build
+from ..scenario.load import load_scenario
+from ..scenario.model import Scenario
 from ..sim.result import SimResult
-from ..trajectory.sine_then_line import SineThenLine
 from .metrics import CAPTURE_RADIUS_M, METRIC_UNITS, run_metrics
 from .plots import paper_figures, plot_position_error_settings
 
 SCENARIOS = ("nominal", "payload")
-DURATION_S = 20.0
-PAYLOAD = Payload(mass_kg=1.0, time_s=5.0)
 CONTROL_PERIOD_S = 1e-3
-SUBSTEPS = 4
 TRANSITION_S = 2.0 * math.pi
 
 ASSUMPTIONS = [
@@ -76,18 +72,41 @@ def main_setting(gains: str) -> Setting:
     return CONTINUOUS if gains == "paper" else SAMPLED_1KHZ
 
 
-def run_study(gains: str = "paper", setting: Setting = CONTINUOUS,
-              plant: Plant | None = None) -> dict[tuple[str, str], SimResult]:
-    """The four runs of the paper, keyed by ``(scenario, controller)``."""
-    plant = Plant() if plant is None else plant
-    runs = {}
-    for scenario in SCENARIOS:
-        for loop in LOOPS:
-            runs[scenario, loop] = simulate(
-                plant, make_controller(loop, gains), SineThenLine(), duration_s=DURATION_S,
-                control_period_s=setting.control_period_s, substeps=SUBSTEPS, mode=setting.mode,
-                payload=PAYLOAD if scenario == "payload" else None)
-    return runs
+def scenario_path(scenario: str, loop: str):
+    """The shipped scenario file of one of the paper's runs."""
+    return resources.files("ddmr") / "scenarios" / f"paper_{scenario}_{loop}.toml"
+
+
+def gain_overrides(loop: str, gains: str) -> list[str]:
+    """``--set`` overrides that turn a shipped (paper-gain) scenario into ``gains``;
+    the values come from :func:`ddmr.control.gains.make_controller`."""
+    if gains == "paper":
+        return []
+    velocity = make_controller(loop, gains).velocity
+    if loop == "pid":
+        lin, ang = velocity.linear, velocity.angular
+        out = [f"controller.pid.{k}={getattr(lin, k)!r}" for k in ("kp", "ki", "kd")]
+        if ang != lin:
+            out += [f"controller.pid.angular.{k}={getattr(ang, k)!r}" for k in ("kp", "ki", "kd")]
+        return out + [f"controller.pid.derivative_filter_s={velocity.derivative_filter_s!r}"]
+    return [f"controller.smc.{f.name}={json.dumps(getattr(velocity, f.name))}"
+            for f in dataclasses.fields(velocity)]
+
+
+def load_paper_scenario(scenario: str, loop: str, gains: str = "paper",
+                        setting: Setting = CONTINUOUS) -> Scenario:
+    """A shipped paper scenario with the gain set and controller setting applied."""
+    path = scenario_path(scenario, loop)
+    overrides = [f"simulation.mode={json.dumps(setting.mode)}",
+                 f"simulation.control_period_s={setting.control_period_s!r}"] + gain_overrides(loop, gains)
+    with resources.as_file(path) as p:
+        return load_scenario(p, overrides)
+
+
+def run_study(gains: str = "paper", setting: Setting = CONTINUOUS) -> dict[tuple[str, str], SimResult]:
+    """The four runs of the paper from the shipped scenario files, keyed by ``(scenario, controller)``."""
+    return {(scenario, loop): build(load_paper_scenario(scenario, loop, gains, setting)).simulate()
+            for scenario in SCENARIOS for loop in LOOPS}
 
 
 def _window_iae(r: SimResult, t0: float, t1: float) -> float:
@@ -136,12 +155,14 @@ def check_claims(runs: dict[tuple[str, str], SimResult], metrics: dict) -> list[
             pk["pid"], pk["smc"], pkp["pid"], pkp["smc"]),
         pk["smc"] < pk["pid"] and pkp["smc"] < pkp["pid"])
 
-    deg = {c: (_rms_after(runs["nominal", c], PAYLOAD.time_s), _rms_after(runs["payload", c], PAYLOAD.time_s))
+    t_pay = runs["payload", "pid"].meta["payload"].time_s
+    deg = {c: (_rms_after(runs["nominal", c], t_pay), _rms_after(runs["payload", c], t_pay))
            for c in LOOPS}
     smc_late = m["payload", "smc"]["max_position_error_after_10s_m"]
     add("Under the payload PID degrades after 5 s while SMC keeps tracking.",
-        "RMS position error over 5-20 s, nominal -> payload: PID {:.3g} -> {:.3g} m, SMC {:.3g} -> {:.3g} m; "
-        "SMC max error after 10 s with payload {}".format(*deg["pid"], *deg["smc"], _fmt(smc_late, "m")),
+        "RMS position error after the payload ({:g} s), nominal -> payload: PID {:.3g} -> {:.3g} m, "
+        "SMC {:.3g} -> {:.3g} m; SMC max error after 10 s with payload {}".format(
+            t_pay, *deg["pid"], *deg["smc"], _fmt(smc_late, "m")),
         deg["pid"][1] > 2.0 * deg["pid"][0] and deg["pid"][1] > deg["smc"][1]
         and smc_late is not None and smc_late < CAPTURE_RADIUS_M)
 
@@ -190,9 +211,10 @@ def _claims_md(claims: list[dict]) -> str:
 
 def _voltage_level_smc(setting: Setting) -> dict:
     """The paper's literal SMC surface at the voltage level, for the record."""
-    ctrl = TrackingController(kinematic=Backstepping(), velocity=SlidingModeVelocity(input_level="voltage"))
-    r = simulate(Plant(), ctrl, SineThenLine(), duration_s=DURATION_S, mode=setting.mode,
-                 control_period_s=setting.control_period_s, substeps=SUBSTEPS)
+    with resources.as_file(scenario_path("nominal", "smc")) as p:
+        scenario = load_scenario(p, [f"simulation.mode={json.dumps(setting.mode)}",
+                                     'controller.smc.input_level="voltage"'])
+    r = build(scenario).simulate()
     return dict(sigma0=float(abs(r["sigma_2"][0])), metrics=run_metrics(r))
 
 
@@ -262,6 +284,7 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    tmp.chmod(0o755)   # mkdtemp makes it private; a results directory is not
     try:
         note = f"ddmr {__version__}, {gains} gains. Motor parameters ASSUMED (the paper gives none, SPEC 1.4)."
         fig_dir = tmp / "figures"
@@ -276,7 +299,7 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
                 compare, fig_dir / f"extra_position_error_{scenario}.png",
                 f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note)
         doc = dict(ddmr_version=__version__, gains=gains, setting=dict(
-            mode=main.mode, control_period_s=main.control_period_s, substeps=SUBSTEPS, label=main.label,
+            mode=main.mode, control_period_s=main.control_period_s, substeps=runs["nominal", "pid"].meta["substeps"], label=main.label,
             why=("continuous blocks, as the paper's Simulink model" if main.mode == "continuous"
                  else "the tuned gains are designed for a 1 kHz sampled controller")),
             assumptions=ASSUMPTIONS, units=METRIC_UNITS, runs=records, claims=claims)

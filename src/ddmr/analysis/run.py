@@ -1,0 +1,126 @@
+"""Running one scenario into a results directory, atomically.
+
+The directory is written under a temporary name beside its destination and renamed into
+place when complete, so an interrupted run leaves nothing that looks complete. A run that
+diverges still gets its directory, with ``status: "diverged"`` and the reason in
+``metadata.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import platform
+import shutil
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from .. import __version__
+from ..model.params import MOTOR_ASSUMPTION_NOTE
+from ..scenario.build import build
+from ..scenario.model import FIGURES, Scenario
+from ..sim.result import SimResult
+from .metrics import run_metrics
+from .plots import run_figures
+
+
+def resolved_toml(scenario: Scenario) -> str:
+    """The scenario with every default filled in, as TOML."""
+    return tomli_w.dumps(scenario.model_dump(mode="json", exclude_none=True))
+
+
+def divergence_reason(result: SimResult) -> str:
+    t = result.diverged_at_s
+    state = ", ".join(f"{k}={result[k][-1]:.6g}" for k in result.meta["plant"].state_labels)
+    return f"diverged at t = {t:.6g} s: {state}"
+
+
+def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool) -> list[str]:
+    names = list(result.signals) if signals == "all" else ["t"] + [s for s in signals if s != "t"]
+    names = [n for n in names if n in result.signals]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    cols = [result[n] for n in names]
+    for row in zip(*cols):
+        w.writerow([format(float(v), ".17g") for v in row])
+    (directory / "timeseries.csv").write_text(buf.getvalue())
+    written = ["timeseries.csv"]
+    if parquet:
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            return written
+        pq.write_table(pa.table({n: np.asarray(result[n]) for n in names}), directory / "timeseries.parquet")
+        written.append("timeseries.parquet")
+    return written
+
+
+def _replace_dir(tmp: Path, out_dir: Path) -> None:
+    if out_dir.exists():
+        old = out_dir.with_name(f".{out_dir.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        out_dir.rename(old)
+        tmp.rename(out_dir)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(out_dir)
+
+
+def run_scenario(scenario: Scenario, out_dir: Path | str) -> tuple[SimResult, dict, dict]:
+    """Simulate ``scenario`` and write ``out_dir``; returns (result, metrics, metadata)."""
+    out_dir = Path(out_dir)
+    spec = build(scenario)
+    wall = time.perf_counter()
+    result = spec.simulate()
+    wall = time.perf_counter() - wall
+    metrics = run_metrics(result) if len(result.t_s) > 1 else {}
+    meta = dict(ddmr_version=__version__, scenario=scenario.name, seed=scenario.simulation.seed,
+                status="ok" if result.ok else "diverged",
+                reason=None if result.ok else divergence_reason(result),
+                wall_time_s=wall, created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                python=platform.python_version(), assumptions=[MOTOR_ASSUMPTION_NOTE])
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
+    tmp.chmod(0o755)   # mkdtemp makes it private; a results directory is not
+    try:
+        (tmp / "scenario.toml").write_text(resolved_toml(scenario))
+        files = ["scenario.toml"]
+        files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet)
+        (tmp / "metrics.json").write_text(json.dumps(dict(status=meta["status"], **metrics), indent=2) + "\n")
+        files.append("metrics.json")
+        which = FIGURES if scenario.output.figures is True else (scenario.output.figures or [])
+        if which and len(result.t_s) > 1:
+            title = ", ".join(filter(None, [scenario.name, f"KBBC + {spec.controller.name.upper()}"]))
+            figs = run_figures(result, tmp / "figures", which, title=title,
+                               note=f"ddmr {__version__}. {MOTOR_ASSUMPTION_NOTE}")
+            files += [f"figures/{p.name}" for p in figs]
+        meta["files"] = files + ["metadata.json"]
+        (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
+        _replace_dir(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return result, metrics, meta
+
+
+def summary_table(metrics: dict, meta: dict) -> str:
+    keys = [("e_x_rms", "e_x rms [m]"), ("e_y_rms", "e_y rms [m]"), ("e_theta_rms", "e_theta rms [rad]"),
+            ("max_position_error_after_10s_m", "max position error after 10 s [m]"),
+            ("capture_time_s", "capture time (< 5 cm for good) [s]"),
+            ("tau_R_peak_nm", "peak tau_R [N m]"), ("tau_L_peak_nm", "peak tau_L [N m]"),
+            ("electrical_energy_j", "electrical energy [J]"),
+            ("supply_saturated_fraction", "fraction of samples at the supply limit")]
+    width = max(len(h) for _, h in keys)
+    lines = [f"{'status'.ljust(width)}  {meta['status']}"]
+    for k, h in keys:
+        v = metrics.get(k)
+        lines.append(f"{h.ljust(width)}  {'-' if v is None else format(v, '.5g')}")
+    return "\n".join(lines)

@@ -1,0 +1,112 @@
+"""The scenario key reference and JSON Schema, generated from the model so they cannot drift."""
+
+from __future__ import annotations
+
+import json
+import typing
+
+from pydantic import BaseModel
+from pydantic_core import PydanticUndefined
+
+from .model import Scenario, TRAJECTORY_KINDS
+from . import model as m
+
+_TRAJECTORIES = {"sine_then_line": m.SineThenLineTrajectory, "line": m.LineTrajectory,
+                 "circle": m.CircleTrajectory, "figure_eight": m.FigureEightTrajectory,
+                 "waypoints": m.WaypointsTrajectory}
+
+
+def json_schema() -> str:
+    return json.dumps(Scenario.model_json_schema(), indent=2)
+
+
+def _type_name(annotation) -> str:
+    text = repr(annotation).replace("typing.", "")
+    for a, b in (("<class '", ""), ("'>", ""), ("NoneType", "none"), ("Annotated[", "")):
+        text = text.replace(a, b)
+    if "Literal" in text:
+        args = [a for a in typing.get_args(annotation)] or []
+        lits = [x for a in ([annotation] + list(args)) for x in typing.get_args(a) if isinstance(x, str)]
+        if lits:
+            return " or ".join(f'"{x}"' for x in dict.fromkeys(lits))
+    if text.startswith(("Optional[", "Union[")):
+        text = text.split("[", 1)[1] + ", none"
+    for base in ("float", "int", "bool", "str", "list", "tuple"):
+        if text.startswith(base):
+            return base + (" or unset" if "none" in text else "")
+    return text.split(",")[0].rstrip("]")
+
+
+def _default(field) -> str:
+    if field.default is PydanticUndefined and field.default_factory is None:
+        return "required"
+    value = field.default if field.default_factory is None else field.default_factory()
+    if isinstance(value, BaseModel):
+        return "(table)"
+    if value is None:
+        return "unset"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(repr(v) for v in value) + "]"
+    return repr(value)
+
+
+def _sub_model(annotation):
+    for cand in (annotation, *typing.get_args(annotation)):
+        if isinstance(cand, type) and issubclass(cand, BaseModel):
+            return cand
+        for inner in typing.get_args(cand):
+            if isinstance(inner, type) and issubclass(inner, BaseModel):
+                return inner
+    return None
+
+
+def _section(model: type[BaseModel], prefix: str, out: list[str]) -> None:
+    rows, subs = [], []
+    for name, field in model.model_fields.items():
+        sub = _sub_model(field.annotation)
+        if sub is not None:
+            subs.append((name, sub))
+            continue
+        rows.append(f"| `{name}` | {_type_name(field.annotation)} | {_default(field)} | "
+                    f"{(field.description or '').replace('|', '/')} |")
+    if rows:
+        level = "##" if "." not in prefix.strip("[]") else "###"
+        out += [f"{level} `[{prefix}]`", "",
+                (model.__doc__ or "").strip().splitlines()[0] if model.__doc__ else "", "",
+                "| key | type | default | meaning [unit] |", "|---|---|---|---|", *rows, ""]
+    for name, sub in subs:
+        table = f"{prefix}.{name}" if prefix else name
+        if name == "payload":
+            table = f"[{table}]"
+        _section(sub, table, out)
+
+
+def markdown() -> str:
+    out = ["# Scenario files", "",
+           "Generated from `ddmr.scenario.model` by `ddmr schema --markdown`; a test keeps this",
+           "file equal to that output. Units are SI. Unknown keys are errors. `ddmr init` writes",
+           "a commented example; `ddmr validate FILE` checks one; `ddmr run FILE` runs it.", ""]
+    top = [n for n, f in Scenario.model_fields.items() if _sub_model(f.annotation) is None]
+    out += ["### top level", "", "| key | type | default | meaning [unit] |", "|---|---|---|---|"]
+    for n in top:
+        f = Scenario.model_fields[n]
+        out.append(f"| `{n}` | {_type_name(f.annotation)} | {_default(f)} | {f.description or ''} |")
+    out.append("")
+    for name, field in Scenario.model_fields.items():
+        if name == "trajectory":
+            out += ["## `[trajectory]`", "", f"`kind` selects one of: {', '.join(f'`{k}`' for k in TRAJECTORY_KINDS)}.",
+                    "Default: `sine_then_line` with its defaults.", ""]
+            for kind in TRAJECTORY_KINDS:
+                sub: list[str] = []
+                _section(_TRAJECTORIES[kind], "trajectory", sub)
+                sub[0] = f"### `kind = \"{kind}\"`"
+                out += sub
+            continue
+        sub_model = _sub_model(field.annotation)
+        if sub_model is not None:
+            _section(sub_model, name, out)
+    return "\n".join(out).rstrip() + "\n"

@@ -1,0 +1,365 @@
+"""The scenario file: one validated description of a run (robot, motors, actuator,
+trajectory, controller, disturbances, simulation, output).
+
+Every section rejects unknown keys, so a misspelt gain is an error, never ignored.
+Units are in the key names (``_m``, ``_s``, ``_kg`` ...) or in the description.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import (BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator,
+                      model_validator)
+
+from ..sim.engine import SIGNAL_UNITS
+from ..sim.integrators import INTEGRATORS
+
+
+class Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              validate_default=True, strict=False)
+
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+
+
+class Robot(Section):
+    """Mass and geometry (paper Table A1)."""
+
+    chassis_mass_kg: Pos = Field(0.65, description="m_c, chassis mass [kg]")
+    wheel_mass_kg: NonNeg = Field(0.05, description="m_w, mass of one driven wheel [kg]")
+    chassis_inertia_kgm2: NonNeg = Field(0.001, description="I_c, chassis yaw inertia about its centre of mass [kg m^2]")
+    wheel_inertia_axle_kgm2: NonNeg = Field(0.0005, description="I_w, wheel inertia about its axle [kg m^2]")
+    wheel_inertia_diameter_kgm2: NonNeg = Field(0.0012, description="I_m, wheel inertia about a diameter [kg m^2]")
+    wheel_radius_m: Pos = Field(0.10, description="R, wheel radius [m]")
+    half_track_m: Pos = Field(0.275, description="L, distance from the axle midpoint to each wheel [m]")
+    com_offset_m: float = Field(0.12, description="d, chassis centre of mass ahead of the axle midpoint [m]")
+
+
+class Motors(Section):
+    """DC motors, one per wheel. The defaults are ASSUMED (the paper gives none)."""
+
+    armature_resistance_ohm: Pos = Field(2.2, description="R_a [ohm]")
+    armature_inductance_h: Pos = Field(2.0e-3, description="L_a [H]")
+    torque_constant_nm_a: Pos = Field(0.0116, description="K_t [N m/A]")
+    back_emf_constant_v_s_rad: Pos = Field(0.0116, description="K_b [V s/rad]")
+    gear_ratio: Pos = Field(30.0, description="N, motor turns per wheel turn [-]")
+    supply_voltage_v: Pos = Field(12.0, description="U_max: armature voltage limit [V]")
+    gear_efficiency: Annotated[float, Field(gt=0, le=1)] = Field(1.0, description="eta in (0, 1] [-]")
+    viscous_friction_nm_s_rad: NonNeg = Field(0.0, description="b, viscous friction at each wheel [N m s/rad]")
+    rotor_inertia_kgm2: NonNeg = Field(0.0, description="J_m, rotor inertia; adds N^2 J_m to I_w [kg m^2]")
+
+
+class Actuator(Section):
+    """Which actuator model drives the wheels."""
+
+    kind: Literal["dc", "torque"] = Field("dc", description="dc: voltage-driven DC motors; torque: ideal current-controlled drives")
+    torque_limit_nm: Pos = Field(1.9, description="torque limit of the ideal drives (kind = torque) [N m]")
+
+
+class SineThenLineTrajectory(Section):
+    """The paper's reference: x = c t, y = A sin t until switch_time_s, then the line y = 0."""
+
+    kind: Literal["sine_then_line"]
+    amplitude_m: Pos = Field(1.0, description="A [m]")
+    x_speed_m_s: Pos = Field(1.0, description="c, speed along x [m/s]")
+    switch_time_s: Pos = Field(2 * math.pi, description="time of the switch to the line [s]")
+
+
+class LineTrajectory(Section):
+    """A straight line at constant speed."""
+
+    kind: Literal["line"]
+    x0_m: float = Field(0.0, description="start x [m]")
+    y0_m: float = Field(0.0, description="start y [m]")
+    heading_rad: float = Field(0.0, description="direction [rad]")
+    speed_m_s: Pos = Field(1.0, description="speed [m/s]")
+
+
+class CircleTrajectory(Section):
+    """A circle at constant speed."""
+
+    kind: Literal["circle"]
+    radius_m: Pos = Field(1.0, description="radius [m]")
+    speed_m_s: Pos = Field(1.0, description="speed [m/s]")
+    cx_m: float = Field(0.0, description="centre x [m]")
+    cy_m: float = Field(0.0, description="centre y [m]")
+    phase_rad: float = Field(-math.pi / 2, description="start angle on the circle [rad]")
+    clockwise: bool = Field(False, description="direction of travel")
+
+
+class FigureEightTrajectory(Section):
+    """A figure-eight (lemniscate of Gerono)."""
+
+    kind: Literal["figure_eight"]
+    size_m: Pos = Field(2.0, description="half-width [m]")
+    period_s: Pos = Field(20.0, description="time for one lap [s]")
+    cx_m: float = Field(0.0, description="centre x [m]")
+    cy_m: float = Field(0.0, description="centre y [m]")
+
+
+class WaypointsTrajectory(Section):
+    """A smooth spline through waypoints at (nearly) constant speed."""
+
+    kind: Literal["waypoints"]
+    points_m: list[tuple[float, float]] | None = Field(None, description="[[x, y], ...] inline [m]; or give `file`")
+    file: str | None = Field(None, description="CSV file with columns x,y [m], relative to the scenario file")
+    speed_m_s: Pos = Field(0.5, description="speed [m/s]")
+
+    @field_validator("points_m")
+    @classmethod
+    def _enough_points(cls, v):
+        if v is not None and len(v) < 2:
+            raise ValueError(f"needs at least 2 waypoints, got {len(v)}")
+        return v
+
+    @field_validator("file")
+    @classmethod
+    def _readable_file(cls, v, info: ValidationInfo):
+        if v is not None:
+            points = _read_waypoints(Path((info.context or {}).get("base_dir", ".")) / v)
+            if len(points) < 2:
+                raise ValueError(f"needs at least 2 waypoints, got {len(points)} in {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _one_source(self, info: ValidationInfo):
+        if (self.points_m is None) == (self.file is None):
+            raise ValueError("trajectory: give exactly one of `points_m` and `file`")
+        if self.file is not None:
+            base = Path((info.context or {}).get("base_dir", "."))
+            object.__setattr__(self, "points_m", _read_waypoints(base / self.file))
+        return self
+
+
+def _read_waypoints(path: Path) -> list[tuple[float, float]]:
+    try:
+        lines = [ln.strip() for ln in path.read_text().splitlines() if ln.strip()]
+    except (FileNotFoundError, IsADirectoryError):
+        raise ValueError(f"no such waypoint file: {path}") from None
+    if not lines or [c.strip() for c in lines[0].split(",")] != ["x", "y"]:
+        raise ValueError(f"{path}: the first line must be the header x,y")
+    points = []
+    for n, ln in enumerate(lines[1:], 2):
+        try:
+            x, y = (float(c) for c in ln.split(","))
+        except ValueError:
+            raise ValueError(f"{path}: line {n}: expected two numbers x,y, got {ln!r}") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"{path}: line {n}: waypoints must be finite, got {ln!r}")
+        points.append((x, y))
+    return points
+
+
+Trajectory = Annotated[Union[SineThenLineTrajectory, LineTrajectory, CircleTrajectory,
+                             FigureEightTrajectory, WaypointsTrajectory], Field(discriminator="kind")]
+TRAJECTORY_KINDS = ("sine_then_line", "line", "circle", "figure_eight", "waypoints")
+
+
+class Kinematic(Section):
+    """Kinematic backstepping (Kanayama) gains, paper Table A2."""
+
+    k1: Pos = Field(1.5, description="along-track gain [1/s]")
+    k2: Pos = Field(100.0, description="cross-track gain [1/m^2]")
+    k3: Pos = Field(25.0, description="heading gain [1/m]")
+
+
+class PIDChannel(Section):
+    """PID gains of one channel."""
+
+    kp: NonNeg = Field(95.0, description="proportional gain [V or N m per m/s or rad/s]")
+    ki: NonNeg = Field(65.0, description="integral gain [.. per s]")
+    kd: NonNeg = Field(2.55, description="derivative gain [.. s]")
+
+
+class PID(Section):
+    """PID velocity loop; kp, ki, kd act on both channels unless `angular` is given."""
+
+    kp: NonNeg = Field(95.0, description="proportional gain [V or N m per m/s or rad/s]")
+    ki: NonNeg = Field(65.0, description="integral gain [.. per s]")
+    kd: NonNeg = Field(2.55, description="derivative gain [.. s]")
+    angular: PIDChannel | None = Field(None, description="separate gains for the omega channel")
+    derivative_filter_s: Pos = Field(0.005, description="tau_d, derivative low-pass time constant [s]")
+    anti_windup: bool = Field(True, description="back-calculation anti-windup on/off")
+    tracking_time_s: Pos | None = Field(None, description="T_t [s]; unset: sqrt(T_i T_d)")
+
+
+class SMC(Section):
+    """Sliding-mode velocity loop (docs/sliding_mode.md)."""
+
+    alpha_v: Pos = Field(300.0, description="alpha_1, sliding surface slope, v channel [1/s]")
+    alpha_w: Pos = Field(300.0, description="alpha_2, sliding surface slope, omega channel [1/s]")
+    gamma_v: NonNeg = Field(55.0, description="Gamma_1, switching gain, v channel")
+    gamma_w: NonNeg = Field(55.0, description="Gamma_2, switching gain, omega channel")
+    input_level: Literal["torque", "voltage"] = Field("torque", description="where the law acts")
+    equivalent_filter_s: Pos = Field(0.005, description="tau_f, low-pass on the equivalent control (Eq 34) [s]")
+    boundary_layer_v: NonNeg = Field(0.0, description="phi, v channel: 0 = sgn, > 0 = sat(sigma/phi)")
+    boundary_layer_w: NonNeg = Field(0.0, description="phi, omega channel: 0 = sgn, > 0 = sat(sigma/phi)")
+    error_rate: Literal["model", "filter"] = Field("model", description="how e-dot is obtained (voltage level)")
+    error_filter_s: Pos = Field(0.002, description="tau_e, dirty-derivative time constant [s]")
+
+
+class Controller(Section):
+    """Kinematic backstepping outside, a velocity loop inside."""
+
+    velocity_loop: Literal["pid", "smc"] = Field("pid", description="which velocity loop runs")
+    kinematic: Kinematic = Kinematic()
+    pid: PID = PID()
+    smc: SMC = SMC()
+
+
+class PayloadEvent(Section):
+    """A mass put on the chassis during the run; the controller is not told."""
+
+    mass_kg: NonNeg = Field(description="payload mass [kg]")
+    time_s: NonNeg = Field(description="when it lands [s]")
+    offset_m: float = Field(0.0, description="ahead of the chassis' centre of mass [m]")
+
+
+def _mismatch_model():
+    fields = {name: (Pos, Field(1.0, description=f"real {name} / the controller's {name} [-]"))
+              for name in list(Robot.model_fields) + list(Motors.model_fields) if name != "com_offset_m"}
+    fields["com_offset_m"] = (float, Field(1.0, description="real com_offset_m / the controller's [-]"))
+    return create_model("Mismatch", __base__=Section, __doc__=(
+        "The real plant differs from the model the controller believes: each factor scales "
+        "one robot or motor parameter of the real plant."), **fields)
+
+
+Mismatch = _mismatch_model()
+
+
+class Noise(Section):
+    """Gaussian noise on what the controller measures (sampled mode)."""
+
+    x_m: NonNeg = Field(0.0, description="std of measured x [m]")
+    y_m: NonNeg = Field(0.0, description="std of measured y [m]")
+    theta_rad: NonNeg = Field(0.0, description="std of measured heading [rad]")
+    v_m_s: NonNeg = Field(0.0, description="std of measured v [m/s]")
+    omega_rad_s: NonNeg = Field(0.0, description="std of measured omega [rad/s]")
+    seed: Annotated[int, Field(ge=0)] | None = Field(None, description="noise seed; unset: simulation.seed")
+
+
+class Encoder(Section):
+    """Wheel encoders: v and omega come from count differences (sampled mode)."""
+
+    counts_per_rev: Annotated[int, Field(ge=1)] = Field(description="counts per wheel revolution [-]")
+
+
+class AxisLimits(Section):
+    max_velocity: Pos | None = Field(None, description="[m/s or rad/s]; unset: no limit")
+    max_acceleration: Pos | None = Field(None, description="[m/s^2 or rad/s^2]; unset: no limit (sampled mode only)")
+
+
+class LinearLimits(Section):
+    x: AxisLimits = AxisLimits()
+
+
+class AngularLimits(Section):
+    z: AxisLimits = AxisLimits()
+
+
+class WheelLimits(Section):
+    max_velocity: Pos | None = Field(None, description="wheel speed limit [rad/s]; unset: no limit")
+
+
+class Limits(Section):
+    """Limits on the commands (v_c, omega_c), named as ROS's diff_drive_controller names them."""
+
+    linear: LinearLimits = LinearLimits()
+    angular: AngularLimits = AngularLimits()
+    wheel: WheelLimits = WheelLimits()
+
+
+class Disturbances(Section):
+    """Payloads, model mismatch, sensor noise, encoders, delay and command limits."""
+
+    payload: list[PayloadEvent] = Field([], description="payload events ([[disturbances.payload]] tables)")
+    mismatch: Mismatch = Mismatch()
+    noise: Noise | None = None
+    encoder: Encoder | None = None
+    control_delay_samples: Annotated[int, Field(ge=0)] = Field(0, description="whole control samples of delay [-]")
+    limits: Limits | None = None
+
+
+class Simulation(Section):
+    """How the run is simulated."""
+
+    duration_s: Pos = Field(20.0, description="simulated time [s]")
+    control_period_s: Pos = Field(1e-3, description="controller sample period [s] (the logging interval)")
+    substeps: Annotated[int, Field(ge=1, le=10_000)] = Field(4, description="integrator steps per control period [-]")
+    mode: Literal["sampled", "continuous"] = Field("sampled", description="zero-order-hold digital controller, or evaluated at every integrator stage")
+    integrator: Literal[tuple(INTEGRATORS)] = Field("rk4", description="fixed-step scheme")
+    initial_pose: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="[x_m, y_m, theta_rad]")
+    initial_velocity: tuple[float, float] = Field((0.0, 0.0), description="[v_m_s, omega_rad_s]")
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of every random draw of the run")
+
+    @model_validator(mode="after")
+    def _period_within_duration(self):
+        if self.control_period_s > self.duration_s:
+            raise ValueError(f"simulation.control_period_s: must be <= simulation.duration_s "
+                             f"({self.duration_s}), got {self.control_period_s}")
+        return self
+
+
+FIGURES = ("path", "errors", "velocities", "wheels")
+
+
+class Output(Section):
+    """What a run writes."""
+
+    signals: list[str] | Literal["all"] = Field("all", description=f"signals in the time series: 'all' or a list of names")
+    figures: list[Literal[FIGURES]] | bool = Field(True, description=f"figures to draw: true (all), false, or a list of {list(FIGURES)}")
+    parquet: bool = Field(True, description="also write timeseries.parquet when pyarrow is installed")
+
+    @field_validator("signals")
+    @classmethod
+    def _known_signals(cls, v):
+        if v != "all":
+            unknown = [s for s in v if s not in SIGNAL_UNITS]
+            if unknown:
+                raise ValueError(f"unknown signal(s) {unknown}; known: {sorted(SIGNAL_UNITS)}")
+        return v
+
+
+class Scenario(Section):
+    """One run of ddmr."""
+
+    name: str = Field("", description="a short name for reports")
+    description: str = Field("", description="free text")
+    robot: Robot = Robot()
+    motors: Motors = Motors()
+    actuator: Actuator = Actuator()
+    trajectory: Trajectory = Field(default_factory=lambda: SineThenLineTrajectory(kind="sine_then_line"))
+    controller: Controller = Controller()
+    disturbances: Disturbances = Disturbances()
+    simulation: Simulation = Simulation()
+    output: Output = Output()
+
+    @model_validator(mode="after")
+    def _sampled_only(self):
+        d, sampled = self.disturbances, self.simulation.mode == "sampled"
+        if not sampled:
+            bad = []
+            if d.noise is not None and any((d.noise.x_m, d.noise.y_m, d.noise.theta_rad, d.noise.v_m_s, d.noise.omega_rad_s)):
+                bad.append("disturbances.noise")
+            if d.encoder is not None:
+                bad.append("disturbances.encoder")
+            if d.control_delay_samples:
+                bad.append("disturbances.control_delay_samples")
+            if d.limits is not None and (d.limits.linear.x.max_acceleration is not None
+                                         or d.limits.angular.z.max_acceleration is not None):
+                bad.append("disturbances.limits max_acceleration")
+            if bad:
+                raise ValueError(f"{', '.join(bad)}: only a sampled controller has these; "
+                                 "set simulation.mode = 'sampled' (got 'continuous')")
+        if self.smc_needs_dc and self.actuator.kind != "dc":
+            raise ValueError("controller.smc.input_level: 'voltage' needs actuator.kind = 'dc' (got 'torque')")
+        return self
+
+    @property
+    def smc_needs_dc(self) -> bool:
+        return self.controller.velocity_loop == "smc" and self.controller.smc.input_level == "voltage"
