@@ -170,7 +170,7 @@ def _cmd_run(args) -> int:
 
 def _cmd_schema(args) -> int:
     from .scenario.docs import json_schema, markdown
-    print(markdown() if args.markdown else json_schema())
+    sys.stdout.write(markdown() if args.markdown else json_schema() + "\n")
     return 0
 
 

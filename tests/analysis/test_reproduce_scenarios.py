@@ -1,0 +1,45 @@
+"""The paper study now runs from the shipped scenario files; it must give the numbers the
+direct API gave before that change (tests/analysis/data/reproduce_golden.json was written
+from ``simulate(Plant(), make_controller(loop, gains), SineThenLine(), ...)`` before the
+scenario files existed)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ddmr import Payload, Plant, SineThenLine, make_controller
+from ddmr.analysis.metrics import run_metrics
+from ddmr.analysis.reproduce import CONTINUOUS, SAMPLED_1KHZ, load_paper_scenario, run_study
+from ddmr.scenario import build
+
+GOLDEN = json.loads((Path(__file__).parent / "data" / "reproduce_golden.json").read_text())
+SETTINGS = {"continuous": CONTINUOUS, "sampled": SAMPLED_1KHZ}
+
+
+@pytest.mark.parametrize("gains, mode", [("paper", "continuous"), ("paper", "sampled"),
+                                         ("tuned", "sampled"), ("tuned", "continuous")])
+def test_study_from_scenarios_matches_the_api_numbers(gains, mode):
+    for (scenario, loop), result in run_study(gains, SETTINGS[mode]).items():
+        got, want = run_metrics(result), GOLDEN[f"{gains}/{mode}/{scenario}/{loop}"]
+        assert got.keys() == want.keys()
+        for key, value in want.items():
+            # same machine kind in CI: the numbers are bit-identical; 1e-12 only forgives
+            # a last-bit difference in a library's summation order
+            if value is None:
+                assert got[key] is None, (scenario, loop, key)
+            else:
+                assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-15), (scenario, loop, key)
+
+
+@pytest.mark.parametrize("loop", ["pid", "smc"])
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
+def test_shipped_scenarios_build_the_api_objects(loop, gains):
+    for scenario in ("nominal", "payload"):
+        spec = build(load_paper_scenario(scenario, loop, gains, CONTINUOUS))
+        assert spec.plant == Plant() and spec.nominal_plant == Plant()
+        assert spec.controller == make_controller(loop, gains)
+        assert spec.trajectory == SineThenLine()
+        expected = (Payload(mass_kg=1.0, time_s=5.0),) if scenario == "payload" else ()
+        assert spec.disturbances.payloads == expected
+        assert spec.sim_kwargs["duration_s"] == 20.0 and spec.sim_kwargs["mode"] == "continuous"

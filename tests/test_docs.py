@@ -1,0 +1,28 @@
+"""Docs generated from code must equal what the code generates now."""
+
+from pathlib import Path
+
+from ddmr.scenario.docs import markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_scenario_reference_is_up_to_date():
+    assert (ROOT / "docs" / "scenarios.md").read_text() == markdown(), (
+        "docs/scenarios.md is stale: regenerate it with `ddmr schema --markdown > docs/scenarios.md`")
+
+
+def test_every_model_key_is_documented():
+    from ddmr.scenario.model import Scenario
+    text = (ROOT / "docs" / "scenarios.md").read_text()
+
+    def walk(model):
+        for name, field in model.model_fields.items():
+            yield name
+            for sub in getattr(field.annotation, "__args__", ()) + (field.annotation,):
+                if isinstance(sub, type) and hasattr(sub, "model_fields"):
+                    yield from walk(sub)
+
+    missing = [k for k in set(walk(Scenario)) if f"`{k}`" not in text and f"[{k}" not in text
+               and f".{k}]" not in text and f".{k}." not in text]
+    assert not missing, missing
