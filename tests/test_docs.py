@@ -26,3 +26,15 @@ def test_every_model_key_is_documented():
     missing = [k for k in set(walk(Scenario)) if f"`{k}`" not in text and f"[{k}" not in text
                and f".{k}]" not in text and f".{k}." not in text]
     assert not missing, missing
+
+
+def test_readme_scenario_example_validates(tmp_path):
+    import re
+
+    from ddmr.scenario import load_scenario
+    block = re.search(r"```toml\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+    (tmp_path / "path.csv").write_text("x,y\n0,0\n1,0.5\n2,0\n")
+    (tmp_path / "s.toml").write_text(block)
+    s = load_scenario(tmp_path / "s.toml")
+    assert s.controller.velocity_loop == "smc" and s.disturbances.encoder.counts_per_rev == 2048
+    assert s.trajectory.points_m[1] == (1.0, 0.5)

@@ -23,7 +23,7 @@ _HEADERS = {"dc": ("t", "u_R", "u_L"), "torque": ("t", "tau_R", "tau_L")}
 
 
 class UserError(Exception):
-    """A problem with the user's input; its message is printed as one line."""
+    """A problem with the user's input; each line of its message is printed as one error line."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -119,10 +119,6 @@ def _cmd_plant(args) -> int:
     return 0
 
 
-def _scenario_error(exc) -> UserError:
-    return UserError("\n".join(f"ddmr: error: {p}" for p in exc.problems)[len("ddmr: error: "):])
-
-
 def _cmd_init(args) -> int:
     from importlib import resources
     path = Path(args.path)
@@ -155,7 +151,7 @@ def _cmd_run(args) -> int:
     try:
         scenario = load_scenario(args.file, args.set)
     except ScenarioError as exc:
-        raise _scenario_error(exc) from None
+        raise UserError("\n".join(exc.problems)) from None
     out = Path(args.out) if args.out else Path("ddmr-runs") / (scenario.name or Path(args.file).stem)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out exists and is not a directory: {out}")
@@ -236,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except UserError as exc:
-        print(f"ddmr: error: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines():      # one line per problem
+            print(f"ddmr: error: {line}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("ddmr: interrupted", file=sys.stderr)
