@@ -16,8 +16,6 @@ import dataclasses
 import io
 import json
 import math
-import shutil
-import tempfile
 from importlib import resources
 from pathlib import Path
 
@@ -30,6 +28,7 @@ from ..scenario.build import build
 from ..scenario.load import load_scenario
 from ..scenario.model import Scenario
 from ..sim.result import SimResult
+from ._atomic import atomic_directory
 from .metrics import CAPTURE_RADIUS_M, METRIC_UNITS, run_metrics
 from .plots import paper_figures, plot_position_error_settings
 
@@ -281,11 +280,7 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
     other_records = _metric_records(other_runs, other_mets, gains, other)
     claims, other_claims = check_claims(runs, mets), check_claims(other_runs, other_mets)
 
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    tmp.chmod(0o755)   # mkdtemp makes it private; a results directory is not
-    try:
+    with atomic_directory(Path(out_dir)) as tmp:
         note = f"ddmr {__version__}, {gains} gains. Motor parameters ASSUMED (the paper gives none, SPEC 1.4)."
         fig_dir = tmp / "figures"
         nominal = {c: runs["nominal", c] for c in LOOPS}
@@ -311,15 +306,4 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
         (tmp / "metrics.csv").write_text(buf.getvalue())
         (tmp / "reproduction.md").write_text(reproduction_markdown(
             gains, main, claims, records, other, other_claims, other_records, _voltage_level_smc(main)))
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            out_dir.rename(old)
-            tmp.rename(out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return records, metrics_table(records)

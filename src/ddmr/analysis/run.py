@@ -12,8 +12,6 @@ import csv
 import io
 import json
 import platform
-import shutil
-import tempfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -26,6 +24,7 @@ from ..model.params import MOTOR_ASSUMPTION_NOTE
 from ..scenario.build import build
 from ..scenario.model import FIGURES, Scenario
 from ..sim.result import SimResult
+from ._atomic import atomic_directory
 from .metrics import run_metrics
 from .plots import run_figures
 
@@ -63,17 +62,6 @@ def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool)
     return written
 
 
-def _replace_dir(tmp: Path, out_dir: Path) -> None:
-    if out_dir.exists():
-        old = out_dir.with_name(f".{out_dir.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        out_dir.rename(old)
-        tmp.rename(out_dir)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out_dir)
-
-
 def run_scenario(scenario: Scenario, out_dir: Path | str) -> tuple[SimResult, dict, dict]:
     """Simulate ``scenario`` and write ``out_dir``; returns (result, metrics, metadata)."""
     out_dir = Path(out_dir)
@@ -87,10 +75,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | str) -> tuple[SimResult, di
                 reason=None if result.ok else divergence_reason(result),
                 wall_time_s=wall, created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 python=platform.python_version(), assumptions=[MOTOR_ASSUMPTION_NOTE])
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
-    tmp.chmod(0o755)   # mkdtemp makes it private; a results directory is not
-    try:
+    with atomic_directory(out_dir) as tmp:
         (tmp / "scenario.toml").write_text(resolved_toml(scenario))
         files = ["scenario.toml"]
         files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet)
@@ -104,10 +89,6 @@ def run_scenario(scenario: Scenario, out_dir: Path | str) -> tuple[SimResult, di
             files += [f"figures/{p.name}" for p in figs]
         meta["files"] = files + ["metadata.json"]
         (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return result, metrics, meta
 
 
