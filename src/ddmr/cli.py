@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -152,7 +153,8 @@ def _cmd_run(args) -> int:
         scenario = load_scenario(args.file, args.set)
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
-    out = Path(args.out) if args.out else Path("ddmr-runs") / (scenario.name or Path(args.file).stem)
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", scenario.name).strip("-.") or Path(args.file).stem
+    out = Path(args.out) if args.out else Path("ddmr-runs") / slug
     if out.exists() and not out.is_dir():
         raise UserError(f"--out exists and is not a directory: {out}")
     _, metrics, meta = run_scenario(scenario, out)
