@@ -52,8 +52,9 @@ def run_metrics(result: SimResult, *, after_s: float = 10.0) -> dict[str, float 
         out[f"{name}_max"] = float(np.max(np.abs(e)))
     pe = result["position_error"]
     late = t >= after_s - 1e-9
-    out["max_position_error_after_10s_m"] = float(pe[late].max()) if late.any() else None
-    out["capture_time_s"] = capture_time_s(t, pe)
+    out["max_position_error_after_10s_m"] = float(np.nanmax(pe[late])) if late.any() and result.ok else None
+    # a run cut short by divergence has not captured anything, whatever its last samples say
+    out["capture_time_s"] = capture_time_s(t, pe) if result.ok else None
     for wheel in ("R", "L"):
         tau = result[f"tau_{wheel}"]
         out[f"tau_{wheel}_peak_nm"] = float(np.max(np.abs(tau)))

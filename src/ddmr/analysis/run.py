@@ -30,8 +30,11 @@ from .plots import run_figures
 
 
 def resolved_toml(scenario: Scenario) -> str:
-    """The scenario with every default filled in, as TOML."""
-    return tomli_w.dumps(scenario.model_dump(mode="json", exclude_none=True))
+    """The scenario with every default filled in, as TOML (waypoints inline, so it stands alone)."""
+    data = scenario.model_dump(mode="json", exclude_none=True)
+    if data["trajectory"]["kind"] == "waypoints":
+        data["trajectory"].pop("file", None)
+    return tomli_w.dumps(data)
 
 
 def divergence_reason(result: SimResult) -> str:

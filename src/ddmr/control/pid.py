@@ -84,7 +84,11 @@ class PIDVelocity(VelocityLoop):
         if g.ki == 0.0:
             return math.inf
         t_i = g.kp / g.ki if g.kp > 0 else 1.0
-        return math.sqrt(t_i * g.kd / g.kp) if (g.kd > 0 and g.kp > 0) else t_i
+        t_t = math.sqrt(t_i * g.kd / g.kp) if (g.kd > 0 and g.kp > 0) else t_i
+        if not t_t > 0.0:
+            raise ValueError(f"gains kp={g.kp!r}, ki={g.ki!r}, kd={g.kd!r} give an anti-windup "
+                             f"tracking time T_t = sqrt(T_i T_d) of {t_t!r} s; set `tracking_time_s`.")
+        return t_t
 
     def shortest_time_constant_s(self) -> float:
         """The smallest of ``τ_d`` and (with anti-windup and integral action) ``T_t`` [s]."""

@@ -41,7 +41,7 @@ def _guard(key: str, make):
     from .load import ScenarioError
     try:
         return make()
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, ArithmeticError) as exc:
         raise ScenarioError([f"{key}: {exc}"]) from None
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -16,27 +17,56 @@ class ScenarioError(ValueError):
     """Every problem found in one scenario, each a line ``FILE: key.path: what (got value)``."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        # one line per problem, whatever a key or a file name holds
+        self.problems = [p.replace("\r", "\\r").replace("\n", "\\n") for p in problems]
         super().__init__("\n".join(self.problems))
 
 
-def _loc(loc: tuple) -> str:
-    out = ""
+_BRANCH = re.compile(r"^(bool|int|float|str|none|list\[.*\]|tuple\[.*\]|literal\[.*\]|"
+                     r"function-.*|tagged-union.*|constrained-.*|lax-or-strict.*|json-or-python.*)$")
+
+
+def _loc(loc: tuple) -> tuple[str, bool]:
+    """The key path of a pydantic location, and whether it went through a union's branch."""
+    out, branched = "", False
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
         elif part in TRAJECTORY_KINDS and out == "trajectory":
             continue                      # the discriminated union's tag, not a key
-        elif part in ("function-after", "tagged-union") or str(part).startswith(("function-", "list[", "tuple[")):
-            continue
+        elif _BRANCH.match(str(part)):
+            branched = True               # e.g. output.figures: list[...] | bool
         else:
             out += ("." if out else "") + str(part)
-    return out or "(top level)"
+    return out or "(top level)", branched
+
+
+def _collapse_unions(errors: list[dict]) -> list[dict]:
+    """One error per field for values that matched no branch of a union type."""
+    out, seen = [], {}
+    for err in errors:
+        loc, branched = _loc(err["loc"])
+        if not branched:
+            out.append(err)
+            continue
+        field = re.sub(r"\[\d+\]$", "", loc)
+        if field in seen:
+            prev = seen[field]
+            if len(loc) > len(_loc(prev["loc"])[0]):       # an element's error says more
+                out[out.index(prev)] = err
+                seen[field] = err
+            elif len(loc) == len(_loc(prev["loc"])[0]) and err["msg"] not in prev["msg"]:
+                prev["msg"] = prev["msg"] + " or " + err["msg"][0].lower() + err["msg"][1:]
+            continue
+        err = dict(err)
+        seen[field] = err
+        out.append(err)
+    return out
 
 
 def _describe(err: dict) -> str:
     kind, msg = err["type"], err["msg"]
-    loc = _loc(err["loc"])
+    loc = _loc(err["loc"])[0]
     got = err.get("input")
     if kind == "extra_forbidden":
         return f"{loc}: unknown key (check its spelling; `ddmr schema` lists every key)"
@@ -85,20 +115,75 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
+def _key_path(loc: tuple) -> list:
+    """The location as keys and list indices of the document (union branch names dropped)."""
+    out = []
+    for part in loc:
+        if isinstance(part, int) or not (_BRANCH.match(str(part)) or
+                                         (part in TRAJECTORY_KINDS and out == ["trajectory"])):
+            out.append(part)
+    return out
+
+
+def _without(data: dict, locs: list[tuple]) -> tuple[dict, bool]:
+    """A copy of ``data`` without the entries the errors point at (so their defaults apply);
+    where an entry is missing, its closest existing parent entry goes instead."""
+    data = copy.deepcopy(data)
+    removed = False
+    for loc in locs:
+        path = _key_path(loc)
+        while path:
+            node = data
+            try:
+                for part in path[:-1]:
+                    node = node[part]
+                if isinstance(node, dict) and path[-1] in node:
+                    del node[path[-1]]
+                    removed = True
+                    break
+                if isinstance(node, list) and isinstance(path[-1], int) and path[-1] < len(node):
+                    node[path[-1]] = None       # keep the other indices; None fails again
+                    break
+            except (KeyError, IndexError, TypeError):
+                pass
+            path = path[:-1]
+    return data, removed
+
+
 def validate_data(data: Any, *, source: str = "<scenario>", base_dir: Path | str = ".") -> Scenario:
-    """Validate a parsed document; ``ScenarioError`` lists every problem."""
+    """Validate a parsed document; ``ScenarioError`` lists every problem.
+
+    After the first round of key errors, the offending keys are dropped (their defaults
+    stand in) and the document is checked again, so that problems between keys and those
+    only the built objects can see are reported too, not hidden behind the first ones.
+    """
     if not isinstance(data, dict):
         raise ScenarioError([f"{source}: a scenario must be a table of sections, got {type(data).__name__}"])
-    try:
-        scenario = Scenario.model_validate(data, context={"base_dir": str(base_dir)})
-    except ValidationError as exc:
-        raise ScenarioError([f"{source}: {_describe(e)}" for e in exc.errors()]) from None
     from .build import build      # building catches what only the domain objects know
-    try:
-        build(scenario)
-    except ScenarioError as exc:
-        raise ScenarioError([f"{source}: {p}" for p in exc.problems]) from None
-    return scenario
+    problems: list[str] = []
+    seen: set[str] = set()          # key paths already reported: their defaults stand in now
+    doc = data
+    for _ in range(4):
+        try:
+            scenario = Scenario.model_validate(doc, context={"base_dir": str(base_dir)})
+        except ValidationError as exc:
+            errors = [e for e in _collapse_unions(exc.errors())
+                      if not any(_loc(e["loc"])[0] == p or _loc(e["loc"])[0].startswith((p + ".", p + "["))
+                                 for p in seen)]
+            seen |= {_loc(e["loc"])[0] for e in exc.errors()}
+            problems += [f"{source}: {_describe(e)}" for e in errors]
+            doc, removed = _without(doc, [e["loc"] for e in exc.errors()])
+            if not removed:
+                break
+            continue
+        try:
+            build(scenario)
+        except ScenarioError as exc:
+            problems += [f"{source}: {p}" for p in exc.problems]
+        if not problems:
+            return scenario
+        break
+    raise ScenarioError(list(dict.fromkeys(problems)))
 
 
 def read_toml(path: Path | str) -> dict:
@@ -111,6 +196,8 @@ def read_toml(path: Path | str) -> dict:
         raise ScenarioError([f"{path}: is a directory, not a scenario file"]) from None
     except UnicodeDecodeError:
         raise ScenarioError([f"{path}: not UTF-8 text"]) from None
+    except OSError as exc:
+        raise ScenarioError([f"{path}: cannot read: {exc.strerror or exc.__class__.__name__}"]) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

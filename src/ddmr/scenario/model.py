@@ -11,8 +11,8 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import (BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator,
-                      model_validator)
+from pydantic import (BaseModel, ConfigDict, Field, Strict, ValidationInfo, create_model,
+                      field_validator, model_validator)
 
 from ..sim.engine import SIGNAL_UNITS
 from ..sim.integrators import INTEGRATORS
@@ -23,8 +23,13 @@ class Section(BaseModel):
                               validate_default=True, strict=False)
 
 
-Pos = Annotated[float, Field(gt=0)]
-NonNeg = Annotated[float, Field(ge=0)]
+# Strict: a number is a TOML number (an integer is fine for a float), a flag a TOML boolean;
+# "95" or "yes" are type errors, never silently converted.
+Num = Annotated[float, Strict()]
+Pos = Annotated[float, Strict(), Field(gt=0)]
+NonNeg = Annotated[float, Strict(), Field(ge=0)]
+Flag = Annotated[bool, Strict()]
+MAX_SAMPLES = 10_000_000          # control samples in one run: the log is 30 signals x 8 bytes each
 
 
 class Robot(Section):
@@ -37,7 +42,7 @@ class Robot(Section):
     wheel_inertia_diameter_kgm2: NonNeg = Field(0.0012, description="I_m, wheel inertia about a diameter [kg m^2]")
     wheel_radius_m: Pos = Field(0.10, description="R, wheel radius [m]")
     half_track_m: Pos = Field(0.275, description="L, distance from the axle midpoint to each wheel [m]")
-    com_offset_m: float = Field(0.12, description="d, chassis centre of mass ahead of the axle midpoint [m]")
+    com_offset_m: Num = Field(0.12, description="d, chassis centre of mass ahead of the axle midpoint [m]")
 
 
 class Motors(Section):
@@ -74,9 +79,9 @@ class LineTrajectory(Section):
     """A straight line at constant speed."""
 
     kind: Literal["line"]
-    x0_m: float = Field(0.0, description="start x [m]")
-    y0_m: float = Field(0.0, description="start y [m]")
-    heading_rad: float = Field(0.0, description="direction [rad]")
+    x0_m: Num = Field(0.0, description="start x [m]")
+    y0_m: Num = Field(0.0, description="start y [m]")
+    heading_rad: Num = Field(0.0, description="direction [rad]")
     speed_m_s: Pos = Field(1.0, description="speed [m/s]")
 
 
@@ -86,10 +91,10 @@ class CircleTrajectory(Section):
     kind: Literal["circle"]
     radius_m: Pos = Field(1.0, description="radius [m]")
     speed_m_s: Pos = Field(1.0, description="speed [m/s]")
-    cx_m: float = Field(0.0, description="centre x [m]")
-    cy_m: float = Field(0.0, description="centre y [m]")
-    phase_rad: float = Field(-math.pi / 2, description="start angle on the circle [rad]")
-    clockwise: bool = Field(False, description="direction of travel")
+    cx_m: Num = Field(0.0, description="centre x [m]")
+    cy_m: Num = Field(0.0, description="centre y [m]")
+    phase_rad: Num = Field(-math.pi / 2, description="start angle on the circle [rad]")
+    clockwise: Flag = Field(False, description="direction of travel")
 
 
 class FigureEightTrajectory(Section):
@@ -98,15 +103,15 @@ class FigureEightTrajectory(Section):
     kind: Literal["figure_eight"]
     size_m: Pos = Field(2.0, description="half-width [m]")
     period_s: Pos = Field(20.0, description="time for one lap [s]")
-    cx_m: float = Field(0.0, description="centre x [m]")
-    cy_m: float = Field(0.0, description="centre y [m]")
+    cx_m: Num = Field(0.0, description="centre x [m]")
+    cy_m: Num = Field(0.0, description="centre y [m]")
 
 
 class WaypointsTrajectory(Section):
     """A smooth spline through waypoints at (nearly) constant speed."""
 
     kind: Literal["waypoints"]
-    points_m: list[tuple[float, float]] | None = Field(None, description="[[x, y], ...] inline [m]; or give `file`")
+    points_m: list[tuple[Num, Num]] | None = Field(None, description="[[x, y], ...] inline [m]; or give `file`")
     file: str | None = Field(None, description="CSV file with columns x,y [m], relative to the scenario file")
     speed_m_s: Pos = Field(0.5, description="speed [m/s]")
 
@@ -141,6 +146,8 @@ def _read_waypoints(path: Path) -> list[tuple[float, float]]:
         lines = [ln.strip() for ln in path.read_text().splitlines() if ln.strip()]
     except (FileNotFoundError, IsADirectoryError):
         raise ValueError(f"no such waypoint file: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read waypoint file {path}: {exc.__class__.__name__}") from None
     if not lines or [c.strip() for c in lines[0].split(",")] != ["x", "y"]:
         raise ValueError(f"{path}: the first line must be the header x,y")
     points = []
@@ -184,7 +191,7 @@ class PID(Section):
     kd: NonNeg = Field(2.55, description="derivative gain [.. s]")
     angular: PIDChannel | None = Field(None, description="separate gains for the omega channel")
     derivative_filter_s: Pos = Field(0.005, description="tau_d, derivative low-pass time constant [s]")
-    anti_windup: bool = Field(True, description="back-calculation anti-windup on/off")
+    anti_windup: Flag = Field(True, description="back-calculation anti-windup on/off")
     tracking_time_s: Pos | None = Field(None, description="T_t [s]; unset: sqrt(T_i T_d)")
 
 
@@ -217,13 +224,13 @@ class PayloadEvent(Section):
 
     mass_kg: NonNeg = Field(description="payload mass [kg]")
     time_s: NonNeg = Field(description="when it lands [s]")
-    offset_m: float = Field(0.0, description="ahead of the chassis' centre of mass [m]")
+    offset_m: Num = Field(0.0, description="ahead of the chassis' centre of mass [m]")
 
 
 def _mismatch_model():
     fields = {name: (Pos, Field(1.0, description=f"real {name} / the controller's {name} [-]"))
               for name in list(Robot.model_fields) + list(Motors.model_fields) if name != "com_offset_m"}
-    fields["com_offset_m"] = (float, Field(1.0, description="real com_offset_m / the controller's [-]"))
+    fields["com_offset_m"] = (Num, Field(1.0, description="real com_offset_m / the controller's [-]"))
     return create_model("Mismatch", __base__=Section, __doc__=(
         "The real plant differs from the model the controller believes: each factor scales "
         "one robot or motor parameter of the real plant."), **fields)
@@ -240,13 +247,13 @@ class Noise(Section):
     theta_rad: NonNeg = Field(0.0, description="std of measured heading [rad]")
     v_m_s: NonNeg = Field(0.0, description="std of measured v [m/s]")
     omega_rad_s: NonNeg = Field(0.0, description="std of measured omega [rad/s]")
-    seed: Annotated[int, Field(ge=0)] | None = Field(None, description="noise seed; unset: simulation.seed")
+    seed: Annotated[int, Strict(), Field(ge=0, le=2**63 - 1)] | None = Field(None, description="noise seed; unset: simulation.seed")
 
 
 class Encoder(Section):
     """Wheel encoders: v and omega come from count differences (sampled mode)."""
 
-    counts_per_rev: Annotated[int, Field(ge=1)] = Field(description="counts per wheel revolution [-]")
+    counts_per_rev: Annotated[int, Strict(), Field(ge=1, le=10**9)] = Field(description="counts per wheel revolution [-]")
 
 
 class AxisLimits(Section):
@@ -281,7 +288,7 @@ class Disturbances(Section):
     mismatch: Mismatch = Mismatch()
     noise: Noise | None = None
     encoder: Encoder | None = None
-    control_delay_samples: Annotated[int, Field(ge=0)] = Field(0, description="whole control samples of delay [-]")
+    control_delay_samples: Annotated[int, Strict(), Field(ge=0, le=100_000)] = Field(0, description="whole control samples of delay [-]")
     limits: Limits | None = None
 
 
@@ -290,18 +297,22 @@ class Simulation(Section):
 
     duration_s: Pos = Field(20.0, description="simulated time [s]")
     control_period_s: Pos = Field(1e-3, description="controller sample period [s] (the logging interval)")
-    substeps: Annotated[int, Field(ge=1, le=10_000)] = Field(4, description="integrator steps per control period [-]")
+    substeps: Annotated[int, Strict(), Field(ge=1, le=10_000)] = Field(4, description="integrator steps per control period [-]")
     mode: Literal["sampled", "continuous"] = Field("sampled", description="zero-order-hold digital controller, or evaluated at every integrator stage")
     integrator: Literal[tuple(INTEGRATORS)] = Field("rk4", description="fixed-step scheme")
-    initial_pose: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="[x_m, y_m, theta_rad]")
-    initial_velocity: tuple[float, float] = Field((0.0, 0.0), description="[v_m_s, omega_rad_s]")
-    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of every random draw of the run")
+    initial_pose: tuple[Num, Num, Num] = Field((0.0, 0.0, 0.0), description="[x_m, y_m, theta_rad]")
+    initial_velocity: tuple[Num, Num] = Field((0.0, 0.0), description="[v_m_s, omega_rad_s]")
+    seed: Annotated[int, Strict(), Field(ge=0, le=2**63 - 1)] = Field(0, description="seed of every random draw of the run")
 
     @model_validator(mode="after")
     def _period_within_duration(self):
         if self.control_period_s > self.duration_s:
             raise ValueError(f"simulation.control_period_s: must be <= simulation.duration_s "
                              f"({self.duration_s}), got {self.control_period_s}")
+        if self.duration_s / self.control_period_s > MAX_SAMPLES:
+            raise ValueError(f"simulation.duration_s: {self.duration_s} s at {self.control_period_s} s "
+                             f"per sample is more than {MAX_SAMPLES:,} samples; shorten it or "
+                             "lengthen control_period_s")
         return self
 
 
@@ -313,7 +324,7 @@ class Output(Section):
 
     signals: list[str] | Literal["all"] = Field("all", description=f"signals in the time series: 'all' or a list of names")
     figures: list[Literal[FIGURES]] | bool = Field(True, description=f"figures to draw: true (all), false, or a list of {list(FIGURES)}")
-    parquet: bool = Field(True, description="also write timeseries.parquet when pyarrow is installed")
+    parquet: Flag = Field(True, description="also write timeseries.parquet when pyarrow is installed")
 
     @field_validator("signals")
     @classmethod

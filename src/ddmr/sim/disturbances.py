@@ -110,8 +110,8 @@ class Disturbances:
         if self.limits is not None and not isinstance(self.limits, CommandLimits):
             raise TypeError(f"`limits` must be CommandLimits, got {self.limits!r}.")
         cpr = self.encoder_counts_per_rev
-        if cpr is not None and (isinstance(cpr, bool) or not isinstance(cpr, int) or cpr < 1):
-            raise ValueError(f"`encoder_counts_per_rev` must be an integer >= 1, got {cpr!r}.")
+        if cpr is not None and (isinstance(cpr, bool) or not isinstance(cpr, int) or not 1 <= cpr <= 2**62):
+            raise ValueError(f"`encoder_counts_per_rev` must be an integer in [1, 2**62], got {cpr!r}.")
         d = self.delay_samples
         if isinstance(d, bool) or not isinstance(d, int) or d < 0:
             raise ValueError(f"`delay_samples` must be an integer >= 0, got {d!r}.")

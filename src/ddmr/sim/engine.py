@@ -163,7 +163,10 @@ def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
             for j in range(substeps):
                 plant_step(s, u, pc, h, a, b, stages, tmp)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
-            return k + 1
+            row = log[k + 1]          # the state that broke the bounds, for the report
+            row[0] = (k + 1) * period
+            row[6:13] = z[:7]
+            return -(k + 2)
     return n_steps + 1
 
 
@@ -282,10 +285,10 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     rows = _run_kernel(z, ref, n_steps, substeps, float(control_period_s), mode == "continuous",
                        tab.a, tab.b, tab.c, np.array([p.consts() for p in plants], dtype=float),
                        np.array(phase_steps, dtype=np.int64), pn, cc, noise,
-                       int(dist.encoder_counts_per_rev or 0), int(dist.delay_samples), log)
+                       int(dist.encoder_counts_per_rev or 0), min(int(dist.delay_samples), n_steps + 1), log)
     wall = time.perf_counter() - wall
-    status = Status.OK if rows == n_steps + 1 else Status.DIVERGED
-    log = log[:rows]
+    status = Status.OK if rows > 0 else Status.DIVERGED
+    log = log[:abs(rows)]
     signals = {name: log[:, j].copy() for j, name in enumerate(_LOG_LABELS)}
     if not plant.is_dc:
         del signals["i_R"], signals["i_L"]
