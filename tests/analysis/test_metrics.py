@@ -1,7 +1,6 @@
 """Metrics against hand-computed values on synthetic signals."""
 
 import math
-import types
 
 import numpy as np
 import pytest

@@ -31,7 +31,6 @@ exact derivative of the kinematic commands, or ``"filter"``, a dirty derivative 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from .._jit import jit
 from ..model.dynamics import body_accelerations

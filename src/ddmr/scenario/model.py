@@ -322,7 +322,7 @@ FIGURES = ("path", "errors", "velocities", "wheels")
 class Output(Section):
     """What a run writes."""
 
-    signals: list[str] | Literal["all"] = Field("all", description=f"signals in the time series: 'all' or a list of names")
+    signals: list[str] | Literal["all"] = Field("all", description="signals in the time series: 'all' or a list of names")
     figures: list[Literal[FIGURES]] | bool = Field(True, description=f"figures to draw: true (all), false, or a list of {list(FIGURES)}")
     parquet: Flag = Field(True, description="also write timeseries.parquet when pyarrow is installed")
 

@@ -160,7 +160,7 @@ def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
         else:
             for m in range(N_CTRL_STATE):
                 z[N_STATE + m] += period * dxc[m]
-            for j in range(substeps):
+            for _ in range(substeps):
                 plant_step(s, u, pc, h, a, b, stages, tmp)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
             row = log[k + 1]          # the state that broke the bounds, for the report
@@ -353,7 +353,7 @@ def _replay_kernel(t_in, u_in, pc_pre, pc_post, t_payload, h_max, a, b, out):
             pc = pc_post if ta >= t_payload else pc_pre
             n_sub = int(math.ceil((tb - ta) / h_max - 1e-9))
             h = (tb - ta) / n_sub
-            for j in range(n_sub):
+            for _ in range(n_sub):
                 plant_step(s, u, pc, h, a, b, stages, tmp)
         out[k + 1] = s
         if _diverged(s):
