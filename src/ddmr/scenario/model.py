@@ -247,7 +247,7 @@ class Noise(Section):
     theta_rad: NonNeg = Field(0.0, description="std of measured heading [rad]")
     v_m_s: NonNeg = Field(0.0, description="std of measured v [m/s]")
     omega_rad_s: NonNeg = Field(0.0, description="std of measured omega [rad/s]")
-    seed: Annotated[int, Strict(), Field(ge=0, le=2**63 - 1)] | None = Field(None, description="noise seed; unset: simulation.seed")
+    seed: Annotated[int, Strict(), Field(ge=0, le=2**32 - 1)] | None = Field(None, description="noise seed; unset: simulation.seed")
 
 
 class Encoder(Section):
@@ -302,7 +302,7 @@ class Simulation(Section):
     integrator: Literal[tuple(INTEGRATORS)] = Field("rk4", description="fixed-step scheme")
     initial_pose: tuple[Num, Num, Num] = Field((0.0, 0.0, 0.0), description="[x_m, y_m, theta_rad]")
     initial_velocity: tuple[Num, Num] = Field((0.0, 0.0), description="[v_m_s, omega_rad_s]")
-    seed: Annotated[int, Strict(), Field(ge=0, le=2**63 - 1)] = Field(0, description="seed of every random draw of the run")
+    seed: Annotated[int, Strict(), Field(ge=0, le=2**32 - 1)] = Field(0, description="seed of every random draw of the run")
 
     @model_validator(mode="after")
     def _period_within_duration(self):

@@ -22,7 +22,7 @@ class MeasurementNoise:
     v_m_s, omega_rad_s : float
         Standard deviations of the measured body velocities [m/s, rad/s], >= 0.
     seed : int
-        Seed of the noise generator (``numpy.random.default_rng``).
+        Seed of the noise generator, in [0, 2**32 − 1].
     """
 
     x_m: float = 0.0
@@ -35,8 +35,8 @@ class MeasurementNoise:
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "theta_rad", "v_m_s", "omega_rad_s"):
             _check(self, name, nonneg=True)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"`seed` must be an integer >= 0, got {self.seed!r}.")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            raise ValueError(f"`seed` must be an integer in [0, 2**32 - 1], got {self.seed!r}.")
 
     @property
     def std(self) -> tuple[float, ...]:

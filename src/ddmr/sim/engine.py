@@ -77,6 +77,19 @@ def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc
 
 
 @jit
+def draw_noise(std, seed, out):
+    """Fill ``out`` (n, 5) with Gaussian noise of standard deviations ``std`` (5,) from ``seed``.
+
+    numba's generator (Mersenne Twister, per thread) seeded here, so that every engine,
+    in any thread, draws the same numbers for the same seed.
+    """
+    np.random.seed(seed)
+    for k in range(out.shape[0]):
+        for j in range(5):
+            out[k, j] = np.random.normal(0.0, 1.0) * std[j]
+
+
+@jit
 def _phase_consts(row):
     return PlantConsts(int(row[0]), row[1], row[2], row[3], row[4], row[5], row[6], row[7],
                        row[8], row[9], row[10], row[11])
@@ -280,7 +293,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     log = np.full((n_steps + 1, len(_LOG_LABELS)), np.nan)
     noise = np.zeros((n_steps + 1, 5))
     if dist.noise is not None and any(dist.noise.std):
-        noise[:] = np.random.default_rng(dist.noise.seed).standard_normal((n_steps + 1, 5)) * dist.noise.std
+        draw_noise(np.array(dist.noise.std), dist.noise.seed, noise)
     wall = time.perf_counter()
     rows = _run_kernel(z, ref, n_steps, substeps, float(control_period_s), mode == "continuous",
                        tab.a, tab.b, tab.c, np.array([p.consts() for p in plants], dtype=float),
