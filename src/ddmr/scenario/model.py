@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Union
 from pydantic import (BaseModel, ConfigDict, Field, Strict, ValidationInfo, create_model,
                       field_validator, model_validator)
 
-from ..sim.engine import SIGNAL_UNITS
+from ..sim.engine import MAX_SAMPLES, SIGNAL_UNITS
 from ..sim.integrators import INTEGRATORS
 
 
@@ -29,7 +29,6 @@ Num = Annotated[float, Strict()]
 Pos = Annotated[float, Strict(), Field(gt=0)]
 NonNeg = Annotated[float, Strict(), Field(ge=0)]
 Flag = Annotated[bool, Strict()]
-MAX_SAMPLES = 10_000_000          # control samples in one run: the log is 30 signals x 8 bytes each
 
 
 class Robot(Section):

@@ -30,6 +30,7 @@ from .integrators import get_integrator, rk_combine, rk_update
 from .result import SimResult, Status
 
 MODES = ("sampled", "continuous")
+MAX_SAMPLES = 10_000_000    # logged samples in one run: 25 signals x 8 bytes each, 2 GB
 V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = 50.0, 500.0, 1000.0
 
 _LOG_LABELS = ("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u_L", "tau_R", "tau_L")
@@ -275,6 +276,10 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         raise ValueError("`nominal_plant` must have the same actuator kind as `plant`.")
 
     n_steps = int(round(duration_s / control_period_s))
+    if n_steps > MAX_SAMPLES:
+        raise ValueError(f"`duration_s`={duration_s} at `control_period_s`={control_period_s} is "
+                         f"{n_steps:,} samples, more than {MAX_SAMPLES:,}; shorten the run or "
+                         "lengthen the control period.")
     s0 = np.zeros(N_STATE)
     if initial_state is not None:
         init = np.asarray(initial_state, dtype=float)
