@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 from ..model.params import _check
 
 
@@ -49,7 +49,7 @@ class Backstepping:
             _check(self, name, positive=True)
 
 
-@jit
+@jit_inline
 def wrap_angle(a):
     """Wrap an angle [rad] into (−π, π]; angles already in range come back unchanged."""
     if -math.pi < a <= math.pi:
@@ -62,7 +62,7 @@ def wrap_angle(a):
     return r
 
 
-@jit
+@jit_inline
 def backstepping(x, y, theta, v, omega, ref, k1, k2, k3):
     """Errors, commands and their time derivatives.
 

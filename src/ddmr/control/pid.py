@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 from ..model.motor import saturate
 from ..model.params import _check
 from ..model.plant import Plant
@@ -106,7 +106,7 @@ class PIDVelocity(VelocityLoop):
                     aw_w=aw / self._tracking_time(self.angular))
 
 
-@jit
+@jit_inline
 def pid_velocity(e_v, e_w, xc, cc, u_max, dxc):
     """Wheel commands ``(u_R, u_L)`` (unsaturated); writes the state rates into ``dxc``.
 

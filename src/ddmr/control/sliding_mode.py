@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 from ..model.dynamics import body_accelerations
 from ..model.kinematics import wheel_speeds
 from ..model.params import _check
@@ -100,7 +100,7 @@ class SlidingModeVelocity(VelocityLoop):
                     tau_e=self.error_filter_s)
 
 
-@jit
+@jit_inline
 def _switch(sigma, phi):
     if phi > 0.0:
         r = sigma / phi
@@ -108,7 +108,7 @@ def _switch(sigma, phi):
     return 1.0 if sigma > 0.0 else (-1.0 if sigma < 0.0 else 0.0)
 
 
-@jit
+@jit_inline
 def torque_level_model(v, w, pn):
     """Nominal ``(f_v, f_ω, b_v, b_ω)`` with ``v̇ = f_v + b_v u_1``, ``ω̇ = f_ω + b_ω u_2``,
     ``u = (τ_R + τ_L, τ_R − τ_L)`` [N m] (``docs/sliding_mode.md``)."""
@@ -117,7 +117,7 @@ def torque_level_model(v, w, pn):
     return f_v, f_w, 1.0 / (pn.R * pn.M_v), pn.L / (pn.R * pn.M_w)
 
 
-@jit
+@jit_inline
 def voltage_level_model(s, pn):
     """Nominal ``(v̇, ω̇, f_v, f_ω, b_v, b_ω)`` with ``v̈ = f_v + b_v u_1``, ``ω̈ = f_ω + b_ω u_2``,
     ``u = (u_R + u_L, u_R − u_L)`` [V], from the measured state with currents
@@ -135,7 +135,7 @@ def voltage_level_model(s, pn):
     return vd, wd, f_v, f_w, pn.k_tau / (pn.R * pn.M_v * pn.L_a), pn.L * pn.k_tau / (pn.R * pn.M_w * pn.L_a)
 
 
-@jit
+@jit_inline
 def smc_velocity(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn, dxc, sig):
     """Wheel commands ``(u_R, u_L)``; writes state rates into ``dxc`` and ``σ`` into ``sig``.
 

@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 from ..model.plant import OMEGA, THETA, V, X, Y, Plant
 from .backstepping import Backstepping, backstepping
 from .base import VelocityLoop
@@ -107,12 +107,12 @@ class TrackingController:
         return min(taus)
 
 
-@jit
+@jit_inline
 def _clip(x, lo, hi):
     return lo if x < lo else (hi if x > hi else x)
 
 
-@jit
+@jit_inline
 def limit_commands(vc, wc, v_prev, w_prev, cc, pn):
     """``(v_c, ω_c)`` after the limits of ``cc``: velocities first (each channel, then both
     scaled to the wheel-speed limit), then accelerations (as ROS's speed limiter orders them).
@@ -130,7 +130,7 @@ def limit_commands(vc, wc, v_prev, w_prev, cc, pn):
     return _clip(vc, v_prev - dv, v_prev + dv), _clip(wc, w_prev - dw, w_prev + dw)
 
 
-@jit
+@jit_inline
 def controller_eval(s, xc, ref, cc, pn, dxc, info):
     """Evaluate the cascade: returns the raw wheel commands ``(u_R, u_L)``.
 
@@ -164,7 +164,7 @@ def controller_eval(s, xc, ref, cc, pn, dxc, info):
     return u_r, u_l
 
 
-@jit
+@jit_inline
 def controller_init(s, ref, cc, xc):
     """Initial controller state: integrators and ``û_eq`` at 0, filters at the first error,
     the previous command at the measured velocity."""

@@ -5,10 +5,10 @@ Point C is the midpoint of the driven axle; no lateral slip, pure rolling.
 
 import math
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 
 
-@jit
+@jit_inline
 def wheel_speeds(v, omega, wheel_radius_m, half_track_m):
     """Wheel angular speeds ``(ω_R, ω_L)`` [rad/s] from body velocities ``v`` [m/s], ``ω`` [rad/s].
 
@@ -21,7 +21,7 @@ def wheel_speeds(v, omega, wheel_radius_m, half_track_m):
             (v - half_track_m * omega) / wheel_radius_m)
 
 
-@jit
+@jit_inline
 def body_velocities(omega_r, omega_l, wheel_radius_m, half_track_m):
     """Body velocities ``(v, ω)`` from wheel speeds [rad/s] (inverse of :func:`wheel_speeds`).
 
@@ -32,7 +32,7 @@ def body_velocities(omega_r, omega_l, wheel_radius_m, half_track_m):
             0.5 * wheel_radius_m * (omega_r - omega_l) / half_track_m)
 
 
-@jit
+@jit_inline
 def pose_rates(theta, v, omega):
     """``(ẋ, ẏ, θ̇) = (v cos θ, v sin θ, ω)`` in the world frame."""
     return v * math.cos(theta), v * math.sin(theta), omega

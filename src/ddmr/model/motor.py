@@ -3,10 +3,10 @@
     L_a di/dt = u − R_a i − K_b N ω_wheel,     τ_wheel = η N K_t i
 """
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 
 
-@jit
+@jit_inline
 def current_rate(u_v, current_a, wheel_speed_rad_s, c):
     """``di/dt`` [A/s] for armature voltage ``u_v`` [V] (already saturated) and wheel speed.
 
@@ -15,7 +15,7 @@ def current_rate(u_v, current_a, wheel_speed_rad_s, c):
     return (u_v - c.R_a * current_a - c.k_emf * wheel_speed_rad_s) / c.L_a
 
 
-@jit
+@jit_inline
 def saturate(u, limit):
     """Clip ``u`` to ``[−limit, limit]`` (supply voltage or torque limit)."""
     if u > limit:

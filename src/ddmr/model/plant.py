@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 from .dynamics import body_accelerations, generalized_inertias
 from .kinematics import pose_rates, wheel_speeds
 from .motor import current_rate, saturate
@@ -146,7 +146,7 @@ class Plant:
                            self.actuator.torque_limit_nm)
 
 
-@jit
+@jit_inline
 def drive_torques(s, u, c):
     """Torques ``(τ_R, τ_L)`` [N m] the actuators put on the wheels (before friction)."""
     if c.actuator == ACTUATOR_DC:
@@ -154,7 +154,7 @@ def drive_torques(s, u, c):
     return saturate(u[0], c.u_max), saturate(u[1], c.u_max)
 
 
-@jit
+@jit_inline
 def plant_rhs(s, u, c, out):
     """Write ``ds/dt`` of the kernel state (8,) into ``out`` for the input ``u`` (2,), held.
 

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from .. import __version__
-from .._jit import jit
+from .._jit import jit, jit_inline
 from ..control.tracking import INFO_LABELS, N_CTRL_STATE, TrackingController, controller_eval, controller_init
 from ..model.motor import saturate
 from ..model.params import Payload
@@ -44,7 +44,7 @@ SIGNAL_UNITS = {
 }
 
 
-@jit
+@jit_inline
 def _diverged(s):
     for j in range(N_STATE):
         if not math.isfinite(s[j]):
@@ -53,7 +53,7 @@ def _diverged(s):
             or abs(s[I_R]) > CURRENT_MAX_A or abs(s[I_L]) > CURRENT_MAX_A)
 
 
-@jit
+@jit_inline
 def plant_step(s, u, pc, h, a, b, stages, tmp):
     """One explicit RK step of the plant alone, ``u`` held; updates ``s`` in place."""
     n_st = b.shape[0]
@@ -63,7 +63,7 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
     rk_update(s, h, b, stages, N_STATE)
 
 
-@jit
+@jit_inline
 def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u):
     """One explicit RK step of plant + controller (continuous mode); updates ``z`` in place."""
     n_st = b.shape[0]
@@ -90,13 +90,13 @@ def draw_noise(std, seed, out):
             out[k, j] = np.random.normal(0.0, 1.0) * std[j]
 
 
-@jit
+@jit_inline
 def _phase_consts(row):
     return PlantConsts(int(row[0]), row[1], row[2], row[3], row[4], row[5], row[6], row[7],
                        row[8], row[9], row[10], row[11])
 
 
-@jit
+@jit_inline
 def _measure(s, k, noise, cpr, counts, period, pn, out):
     """What the controller sees at sample ``k``: the state, with noise and encoder velocities.
 

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit
+from .._jit import jit, jit_inline
 
 
 class Tableau(NamedTuple):
@@ -44,7 +44,7 @@ def get_integrator(name: str) -> Tableau:
         raise ValueError(f"unknown integrator {name!r}; expected one of {tuple(INTEGRATORS)}.") from None
 
 
-@jit
+@jit_inline
 def rk_combine(y, h, a_row, stages, n_prev, n, out):
     """``out[:n] = y[:n] + h Σ_{j < n_prev} a_row[j] stages[j, :n]`` (a stage's argument)."""
     for m in range(n):
@@ -54,7 +54,7 @@ def rk_combine(y, h, a_row, stages, n_prev, n, out):
         out[m] = y[m] + h * acc
 
 
-@jit
+@jit_inline
 def rk_update(y, h, b, stages, n):
     """``y[:n] += h Σ_i b[i] stages[i, :n]`` (the step's final combination)."""
     for m in range(n):
