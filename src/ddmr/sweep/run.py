@@ -1,0 +1,51 @@
+"""Running a sweep through the batch engine, in chunks (issue 4, in progress)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from ..scenario.build import build
+from ..scenario.load import ScenarioError, validate_data
+from ..sim.batch import METRIC_KEYS, simulate_batch
+from .spec import Sweep, draw, set_path
+
+
+def run_specs(sweep: Sweep, base: dict, draws: dict[str, list], loop: str, indices) -> list:
+    """The :class:`ddmr.scenario.RunSpec` of runs ``indices`` with velocity loop ``loop``.
+
+    Draws are applied to the *resolved* base scenario (every default filled in), so list
+    entries such as ``simulation.initial_pose[2]`` exist to be replaced.
+    """
+    resolved = validate_data(base, source="base scenario").model_dump(mode="json", exclude_none=True)
+    specs = []
+    for i in indices:
+        doc = copy.deepcopy(resolved)
+        set_path(doc, "controller.velocity_loop", loop)
+        for key, values in draws.items():
+            set_path(doc, key, values[i])
+        try:
+            specs.append(build(validate_data(doc, source=f"run {i}")))
+        except ScenarioError as exc:
+            raise ScenarioError([f"{p} (drawn values: "
+                                 + ", ".join(f"{k}={v[i]!r}" for k, v in draws.items()) + ")"
+                                 for p in exc.problems]) from None
+    return specs
+
+
+def run_sweep(sweep: Sweep, base: dict, *, chunk_size: int = 256) -> dict:
+    """Every run of ``sweep`` with every controller; metrics per run and controller.
+
+    Returns ``{"draws": {key: list}, loop: {metric: ndarray (N,), "ok": ndarray}}``.
+    """
+    draws = draw(sweep)
+    n = len(next(iter(draws.values()))) if draws else sweep.runs
+    out: dict = {"draws": draws}
+    for loop in sweep.controllers:
+        parts = []
+        for start in range(0, n, chunk_size):
+            idx = range(start, min(n, start + chunk_size))
+            parts.append(simulate_batch(run_specs(sweep, base, draws, loop, idx)))
+        out[loop] = {k: np.concatenate([p[k] for p in parts]) for k in (*METRIC_KEYS, "ok")}
+    return out
