@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 from ..model.params import _check
 
 

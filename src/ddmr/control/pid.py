@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 from ..model.motor import saturate
 from ..model.params import _check
 from ..model.plant import Plant

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 from ..model.dynamics import body_accelerations
 from ..model.kinematics import wheel_speeds
 from ..model.params import _check

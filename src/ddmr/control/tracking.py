@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 from ..model.plant import OMEGA, THETA, V, X, Y, Plant
 from .backstepping import Backstepping, backstepping
 from .base import VelocityLoop

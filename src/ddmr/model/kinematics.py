@@ -5,7 +5,7 @@ Point C is the midpoint of the driven axle; no lateral slip, pure rolling.
 
 import math
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 
 
 @jit_inline

@@ -3,7 +3,7 @@
     L_a di/dt = u − R_a i − K_b N ω_wheel,     τ_wheel = η N K_t i
 """
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 
 
 @jit_inline

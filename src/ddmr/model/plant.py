@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 from .dynamics import body_accelerations, generalized_inertias
 from .kinematics import pose_rates, wheel_speeds
 from .motor import current_rate, saturate

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit, jit_inline
+from .._jit import jit_inline
 
 
 class Tableau(NamedTuple):
