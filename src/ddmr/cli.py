@@ -1,4 +1,4 @@
-"""Command line: ``ddmr init | validate | run | schema | reproduce | plant``.
+"""Command line: ``ddmr init | validate | run | sweep | schema | reproduce | plant``.
 
 User errors print one line, ``ddmr: error: ...``, to stderr and exit with status 2; no
 traceback, and no output file is left behind (outputs are written to a temporary
@@ -172,6 +172,45 @@ def _cmd_schema(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from .analysis import sweep_report
+    from .scenario import ScenarioError
+    from .sweep import load_sweep
+    directory = Path(args.resume or args.out or "")
+    try:
+        if args.resume:
+            if not (directory / "sweep.toml").exists():
+                raise UserError(f"--resume {directory}: not a sweep directory (no sweep.toml)")
+            sweep, base = load_sweep(directory / "sweep.toml")
+        else:
+            if args.file is None or args.out is None:
+                raise UserError("give SWEEP.toml and --out DIR, or --resume DIR")
+            sweep, base = load_sweep(args.file)
+            if directory.exists():
+                raise UserError(f"--out {directory} exists; use --resume {directory} to finish it")
+            sweep_report.prepare(directory, sweep, base)
+    except ScenarioError as exc:
+        raise UserError("\n".join(exc.problems)) from None
+    if args.chunk_size < 1:
+        raise UserError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    total, left = sweep_report.counts(directory, sweep, args.chunk_size)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    start = time.perf_counter()
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                  "[cyan]{task.fields[rate]} runs/s", TimeRemainingColumn()) as bar:
+        task = bar.add_task("sweep", total=total, completed=total - left, rate="-")
+        done = [0]
+
+        def tick(n):
+            done[0] += n
+            bar.update(task, advance=n, rate=f"{done[0] / (time.perf_counter() - start):.0f}")
+        computed = sweep_report.compute(directory, sweep, base, chunk_size=args.chunk_size, progress=tick)
+    summary = sweep_report.assemble(directory, sweep)
+    print(sweep_report.summary_table(summary))
+    print(f"\n{computed} runs simulated in {time.perf_counter() - start:.1f} s; wrote {directory}/")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from .analysis.reproduce import reproduce
     out = Path(args.out)
@@ -222,6 +261,15 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key, e.g. --set controller.pid.kp=50 (TOML value; repeatable)")
     u.set_defaults(func=_cmd_run)
+    w = sub.add_parser("sweep", help="run a sweep of scenarios (distributions over keys), resumable",
+                       description="Run every draw of a sweep file with each controller through the "
+                                   "batch engine; completed chunks are kept, so an interrupted sweep "
+                                   "finishes with --resume DIR.")
+    w.add_argument("file", nargs="?", metavar="SWEEP.toml")
+    w.add_argument("--out", metavar="DIR", help="results directory (must not exist)")
+    w.add_argument("--resume", metavar="DIR", help="finish an interrupted sweep in DIR")
+    w.add_argument("--chunk-size", type=int, default=256, metavar="N", help="runs per chunk (default 256)")
+    w.set_defaults(func=_cmd_sweep)
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")
     sc.add_argument("--markdown", action="store_true", help="print the key reference (docs/scenarios.md) instead")
     sc.set_defaults(func=_cmd_schema)
