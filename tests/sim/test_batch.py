@@ -69,3 +69,14 @@ def test_batch_reports_divergence():
 def test_batch_rejects_mixed_timing():
     with pytest.raises(ValueError, match="same"):
         simulate_batch([_spec(), _spec(simulation={"duration_s": 5.0})])
+
+
+def test_batch_traces_are_the_logged_position_error():
+    specs = _specs()[:2]
+    res = simulate_batch(specs, trace_every=10)
+    for i, spec in enumerate(specs):
+        single = spec.simulate()
+        assert np.array_equal(res["position_error_trace"][i], single["position_error"][::10])
+    assert np.allclose(res["trace_t_s"], specs[0].simulate().t_s[::10])
+    with pytest.raises(ValueError, match="trace_every"):
+        simulate_batch(specs, trace_every=-1)

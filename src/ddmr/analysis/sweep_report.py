@@ -8,7 +8,8 @@ Layout of ``DIR``::
     runs.csv (runs.parquet)          one row per run and controller: draws and metrics
     summary.json                     mean, p5, p50, p95 per metric and controller,
                                      captured and diverged fractions
-    figures/*.png                    each key metric's distribution per controller
+    figures/*.png                    metric distributions, the position-error envelope,
+                                     each key metric against each swept parameter
     metadata.json                    written last: status "complete"
 """
 
@@ -18,6 +19,7 @@ import csv
 import io
 import json
 import os
+import re
 import time
 from pathlib import Path
 
@@ -31,6 +33,7 @@ from ..sweep.run import run_specs
 from ..sweep.spec import Sweep, draw
 from ._atomic import atomic_directory
 
+TRACE_PERIOD_S = 0.05     # the position-error envelope is kept every 50 ms
 KEY_METRICS = ("max_position_error_after_10s_m", "capture_time_s", "e_y_rms", "tau_R_peak_nm",
                "electrical_energy_j")
 
@@ -84,7 +87,9 @@ def compute(directory: Path, sweep: Sweep, base: dict, *, chunk_size: int = 256,
     done = 0
     for loop, start in todo:
         idx = range(start, min(n, start + chunk_size))
-        res = simulate_batch(run_specs(sweep, base, draws, loop, idx))
+        specs = run_specs(sweep, base, draws, loop, idx)
+        every = max(1, int(round(TRACE_PERIOD_S / specs[0].sim_kwargs["control_period_s"])))
+        res = simulate_batch(specs, trace_every=every)
         _save_atomic(_chunk_path(directory, loop, start),
                      lambda p, r=res: np.savez(open(p, "wb"), **r))
         done += len(idx)
@@ -101,7 +106,9 @@ def assemble(directory: Path, sweep: Sweep) -> dict:
     for loop in sweep.controllers:
         files = sorted((directory / "chunks").glob(f"{loop}_*.npz"))
         parts = [dict(np.load(f)) for f in files]
-        per_loop[loop] = {k: np.concatenate([p[k] for p in parts]) for k in (*METRIC_KEYS, "ok")}
+        per_loop[loop] = {k: np.concatenate([p[k] for p in parts])
+                          for k in (*METRIC_KEYS, "ok", "position_error_trace")}
+        per_loop[loop]["trace_t_s"] = parts[0]["trace_t_s"]
         if per_loop[loop]["ok"].shape[0] != n:
             raise RuntimeError(f"{directory}: {loop} has {per_loop[loop]['ok'].shape[0]} of {n} runs; "
                                "run `ddmr sweep --resume` to finish it.")
@@ -129,7 +136,7 @@ def assemble(directory: Path, sweep: Sweep) -> dict:
         pass
     summary = {loop: _summary(m) for loop, m in per_loop.items()}
     _save_atomic(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
-    _figures(directory / "figures", per_loop)
+    _figures(directory / "figures", per_loop, sweep, draws)
     meta = dict(ddmr_version=__version__, status="complete", runs=n, controllers=list(per_loop),
                 seed=sweep.seed, finished_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     _save_atomic(directory / "metadata.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
@@ -147,7 +154,7 @@ def _summary(m: dict) -> dict:
     return out
 
 
-def _figures(directory: Path, per_loop: dict) -> None:
+def _figures(directory: Path, per_loop: dict, sweep: Sweep, draws: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -172,6 +179,41 @@ def _figures(directory: Path, per_loop: dict) -> None:
                     ha="center", va="center", transform=ax.transAxes)
         fig.tight_layout()
         fig.savefig(directory / f"dist_{key}.png", dpi=110)
+        plt.close(fig)
+    # the p5-p95 envelope of the position error over time
+    fig, ax = plt.subplots(figsize=(8.0, 3.8))
+    for loop, m in per_loop.items():
+        tr, t = m["position_error_trace"], m["trace_t_s"]
+        with np.errstate(all="ignore"):
+            p5, p50, p95 = (np.nanpercentile(tr, q, axis=0) for q in (5, 50, 95))
+        line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"KBBC + {loop.upper()}, median")
+        ax.fill_between(t, np.maximum(p5, 1e-7), np.maximum(p95, 1e-7), color=line.get_color(), alpha=0.25,
+                        label=f"KBBC + {loop.upper()}, p5-p95")
+    ax.axhline(0.05, color="0.3", ls="--", lw=0.8, label="capture radius 5 cm")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("position error [m]")
+    ax.set_title(f"Position error over {tr.shape[0]} runs: median and p5-p95 band, per controller")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(directory / "envelope_position_error.png", dpi=110)
+    plt.close(fig)
+    # each key metric against each swept parameter
+    from ..sweep.spec import Fixed, Seed
+    swept = [k for k, d in sweep.parameters.items() if not isinstance(d, (Fixed, Seed))
+             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in draws[k])]
+    for i, key in enumerate(swept):
+        fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
+        for ax, metric in zip(axes, ("max_position_error_after_10s_m", "e_y_rms")):
+            for loop, m in per_loop.items():
+                ax.plot(draws[key], m[metric], ".", ms=3, alpha=0.6, label=f"KBBC + {loop.upper()}")
+            ax.set_xlabel(key)
+            ax.set_ylabel(f"{metric} [{METRIC_UNITS.get(metric, '-')}]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.suptitle(f"Metrics against {key}, per controller")
+        fig.tight_layout()
+        fig.savefig(directory / f"vs_{i:02d}_{re.sub(r'[^A-Za-z0-9_]+', '_', key).strip('_')}.png", dpi=110)
         plt.close(fig)
 
 

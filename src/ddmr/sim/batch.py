@@ -104,7 +104,8 @@ def log_metrics(log, n, ok, dc, u_max, out):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _batch_kernel(z0, ref, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
-                  pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, out, ok):
+                  pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, out, ok,
+                  trace_every, traces):
     for i in numba.prange(z0.shape[0]):
         log = np.empty((n_steps + 1, _N_LOG))
         noise = np.zeros((n_steps + 1, 5))
@@ -116,12 +117,16 @@ def _batch_kernel(z0, ref, n_steps, substeps, period, continuous, a, b, c, phase
                            _cc_from_row(cc_rows[i]), noise, cpr, delay, log)
         ok[i] = rows > 0
         log_metrics(log, abs(rows), rows > 0, dc, u_max[i], out[i])
+        for j in range(traces.shape[1]):
+            k = j * trace_every
+            traces[i, j] = (math.hypot(log[k, 1] - log[k, 6], log[k, 2] - log[k, 7])
+                            if k < abs(rows) else math.nan)
 
 
 _SHARED_TIMING = ("duration_s", "control_period_s", "substeps", "mode", "integrator")
 
 
-def simulate_batch(specs: Sequence) -> dict[str, np.ndarray]:
+def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.ndarray]:
     """Metrics of many runs, computed in parallel on all cores.
 
     Parameters
@@ -132,12 +137,18 @@ def simulate_batch(specs: Sequence) -> dict[str, np.ndarray]:
         encoder and the delay. Plant, payloads, model, gains, limits, initial state and
         noise may differ per run.
 
+    trace_every : int
+        With ``k > 0``, also return ``"position_error_trace"`` (N, T): the position error
+        [m] every ``k`` control samples (NaN after a divergence), and ``"trace_t_s"`` (T,).
+
     Returns
     -------
     dict
         ``{metric: ndarray (N,)}`` for :data:`METRIC_KEYS` (NaN where a metric does not
         exist, e.g. no capture) and ``"ok"``: bool (N,), False where a run diverged.
     """
+    if isinstance(trace_every, bool) or not isinstance(trace_every, int) or trace_every < 0:
+        raise ValueError(f"`trace_every` must be an integer >= 0, got {trace_every!r}.")
     if not specs:
         raise ValueError("`specs` is empty.")
     first = specs[0]
@@ -178,11 +189,15 @@ def simulate_batch(specs: Sequence) -> dict[str, np.ndarray]:
     u_max = np.array([s.plant.input_limit for s in specs], dtype=float)
     out = np.full((n, len(METRIC_KEYS)), np.nan)
     ok = np.zeros(n, dtype=np.bool_)
+    traces = np.empty((n, n_steps // trace_every + 1 if trace_every else 0))
     d0 = first.disturbances
     _batch_kernel(z0, ref, n_steps, substeps, period, kw["mode"] == "continuous", tab.a, tab.b, tab.c,
                   phases, phase_steps, pn_rows, cc_rows, noise_std, noise_seed,
                   int(d0.encoder_counts_per_rev or 0), min(int(d0.delay_samples), n_steps + 1),
-                  first.plant.is_dc, u_max, out, ok)
+                  first.plant.is_dc, u_max, out, ok, max(trace_every, 1), traces)
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}
     result["ok"] = ok
+    if trace_every:
+        result["position_error_trace"] = traces
+        result["trace_t_s"] = np.arange(traces.shape[1]) * trace_every * period
     return result
