@@ -177,6 +177,15 @@ def _cmd_sweep(args) -> int:
     from .scenario import ScenarioError
     from .sweep import load_sweep
     directory = Path(args.resume or args.out or "")
+    if args.chunk_size < 1:
+        raise UserError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    if args.engine == "dask":
+        if not args.scheduler:
+            raise UserError("--engine dask needs --scheduler ADDRESS (e.g. tcp://10.0.0.5:8786)")
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise UserError("--engine dask needs Dask: pip install 'ddmr[dask]'") from None
     try:
         if args.resume:
             if not (directory / "sweep.toml").exists():
@@ -191,8 +200,6 @@ def _cmd_sweep(args) -> int:
             sweep_report.prepare(directory, sweep, base)
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
-    if args.chunk_size < 1:
-        raise UserError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     total, left = sweep_report.counts(directory, sweep, args.chunk_size)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
     start = time.perf_counter()
@@ -204,7 +211,11 @@ def _cmd_sweep(args) -> int:
         def tick(n):
             done[0] += n
             bar.update(task, advance=n, rate=f"{done[0] / (time.perf_counter() - start):.0f}")
-        computed = sweep_report.compute(directory, sweep, base, chunk_size=args.chunk_size, progress=tick)
+        try:
+            computed = sweep_report.compute(directory, sweep, base, chunk_size=args.chunk_size, progress=tick,
+                                            scheduler=args.scheduler if args.engine == "dask" else None)
+        except ScenarioError as exc:   # a drawn value the scenario cannot take
+            raise UserError("\n".join(exc.problems)) from None
     summary = sweep_report.assemble(directory, sweep)
     print(sweep_report.summary_table(summary))
     print(f"\n{computed} runs simulated in {time.perf_counter() - start:.1f} s; wrote {directory}/")
@@ -269,6 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", metavar="DIR", help="results directory (must not exist)")
     w.add_argument("--resume", metavar="DIR", help="finish an interrupted sweep in DIR")
     w.add_argument("--chunk-size", type=int, default=256, metavar="N", help="runs per chunk (default 256)")
+    w.add_argument("--engine", choices=("local", "dask"), default="local",
+                   help="local: the batch engine on this machine's cores (default); dask: chunks "
+                        "sent to a Dask cluster")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="the Dask scheduler, with --engine dask")
     w.set_defaults(func=_cmd_sweep)
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")
     sc.add_argument("--markdown", action="store_true", help="print the key reference (docs/scenarios.md) instead")

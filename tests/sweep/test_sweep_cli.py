@@ -96,3 +96,33 @@ def test_sweep_refuses_an_existing_directory(tmp_path, capsys):
     (tmp_path / "out").mkdir()
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out")]) == 2
     assert "use --resume" in capsys.readouterr().err
+
+
+def test_dask_engine_gives_the_local_result_bit_for_bit(tmp_path, capsys):
+    distributed = pytest.importorskip("dask.distributed")
+    sweep = _files(tmp_path)
+    local, remote = tmp_path / "local", tmp_path / "dask"
+    assert main(["sweep", str(sweep), "--out", str(local), "--chunk-size", "5"]) == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        assert main(["sweep", str(sweep), "--out", str(remote), "--chunk-size", "5",
+                     "--engine", "dask", "--scheduler", cluster.scheduler_address]) == 0
+    assert (remote / "runs.csv").read_bytes() == (local / "runs.csv").read_bytes()
+
+
+def test_dask_engine_needs_a_scheduler(tmp_path, capsys):
+    sweep = _files(tmp_path)
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "o"), "--engine", "dask"]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_invalid_drawn_value_is_a_one_line_error(tmp_path, capsys):
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "sweep.toml").write_text('scenario = "base.toml"\nruns = 50\n[parameters]\n'
+                                         '"robot.chassis_mass_kg" = { dist = "normal", mean = 0.0, std = 1.0 }\n')
+    assert main(["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "robot.chassis_mass_kg: Input should be greater than 0" in err and "drawn values" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o" / "metadata.json").exists()

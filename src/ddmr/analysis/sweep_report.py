@@ -76,25 +76,49 @@ def counts(directory: Path, sweep: Sweep, chunk_size: int) -> tuple[int, int]:
     return n * len(sweep.controllers), left
 
 
-def compute(directory: Path, sweep: Sweep, base: dict, *, chunk_size: int = 256, progress=None) -> int:
+def compute_chunk(sweep_json: str, base: dict, loop: str, start: int, stop: int) -> dict:
+    """Metrics (and position-error traces) of runs ``start..stop`` with velocity loop ``loop``.
+
+    A pure function of its arguments, so any process (a Dask worker included) computes the
+    same numbers."""
+    sweep = Sweep.model_validate_json(sweep_json)
+    draws = draw(sweep)
+    specs = run_specs(sweep, base, draws, loop, range(start, stop))
+    every = max(1, int(round(TRACE_PERIOD_S / specs[0].sim_kwargs["control_period_s"])))
+    return simulate_batch(specs, trace_every=every)
+
+
+def compute(directory: Path, sweep: Sweep, base: dict, *, chunk_size: int = 256, progress=None,
+            scheduler: str | None = None) -> int:
     """Simulate every chunk not yet in ``directory/chunks``; returns how many runs it simulated.
 
+    With ``scheduler`` (a Dask scheduler address) the chunks run on that cluster's workers
+    (each needs ddmr installed); results come back here and are written as they complete.
     A resumed sweep must use the chunk size it started with (chunk files are named by
     their first run)."""
-    draws = draw(sweep)
-    n = _n_runs(sweep, draws)
+    n = _n_runs(sweep, draw(sweep))
     todo = _todo(directory, sweep, n, chunk_size)
+    sweep_json = sweep.model_dump_json()
+    jobs = [(loop, start, min(n, start + chunk_size)) for loop, start in todo]
     done = 0
-    for loop, start in todo:
-        idx = range(start, min(n, start + chunk_size))
-        specs = run_specs(sweep, base, draws, loop, idx)
-        every = max(1, int(round(TRACE_PERIOD_S / specs[0].sim_kwargs["control_period_s"])))
-        res = simulate_batch(specs, trace_every=every)
-        _save_atomic(_chunk_path(directory, loop, start),
-                     lambda p, r=res: np.savez(open(p, "wb"), **r))
-        done += len(idx)
+
+    def store(loop, start, stop, res):
+        nonlocal done
+        _save_atomic(_chunk_path(directory, loop, start), lambda p: np.savez(open(p, "wb"), **res))
+        done += stop - start
         if progress is not None:
-            progress(len(idx))
+            progress(stop - start)
+
+    if scheduler is None:
+        for loop, start, stop in jobs:
+            store(loop, start, stop, compute_chunk(sweep_json, base, loop, start, stop))
+        return done
+    from dask.distributed import Client, as_completed
+    with Client(scheduler) as client:
+        futures = {client.submit(compute_chunk, sweep_json, base, loop, start, stop, pure=False):
+                   (loop, start, stop) for loop, start, stop in jobs}
+        for future in as_completed(futures):
+            store(*futures[future], future.result())
     return done
 
 
