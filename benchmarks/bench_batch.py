@@ -18,11 +18,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 128])
+    ap.add_argument("--durations", type=float, nargs="*", default=[],
+                    help="also time a batch of the largest size at these durations [s]")
     args = ap.parse_args()
-    spec = build(validate_data({
-        "disturbances": {"payload": [{"mass_kg": 1.0, "time_s": 5.0}]},
-        "controller": {"pid": {"kp": 20.0, "ki": 65.0, "kd": 0.05}},
-        "simulation": {"substeps": args.substeps}}))
+
+    def make(duration_s=20.0):
+        return build(validate_data({
+            "disturbances": {"payload": [{"mass_kg": 1.0, "time_s": 5.0}]},
+            "controller": {"pid": {"kp": 20.0, "ki": 65.0, "kd": 0.05}},
+            "simulation": {"substeps": args.substeps, "duration_s": duration_s}}))
+    spec = make()
     t = time.perf_counter()
     spec.simulate()
     simulate_batch([spec])
@@ -37,6 +42,14 @@ def main():
         dt = time.perf_counter() - t
         print(f"batch of {n:>5}: {dt:7.3f} s, {1e3 * dt / n:6.2f} ms per run, "
               f"{single / (dt / n):5.2f}x the single-run engine")
+    n = max(args.sizes)
+    for duration in args.durations:
+        specs = [make(duration)] * n
+        t = time.perf_counter()
+        simulate_batch(specs)
+        dt = time.perf_counter() - t
+        print(f"batch of {n:>5} at {duration:4.0f} s: {dt:7.3f} s, {1e3 * dt / n:6.2f} ms per run, "
+              f"{1e3 * dt / n / duration:5.3f} ms per simulated second")
 
 
 if __name__ == "__main__":

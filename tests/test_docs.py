@@ -38,3 +38,14 @@ def test_readme_scenario_example_validates(tmp_path):
     s = load_scenario(tmp_path / "s.toml")
     assert s.controller.velocity_loop == "smc" and s.disturbances.encoder.counts_per_rev == 2048
     assert s.trajectory.points_m[1] == (1.0, 0.5)
+
+
+def test_readme_sweep_example_validates(tmp_path):
+    import re
+
+    from ddmr.sweep import draw, load_sweep
+    block = re.findall(r"```toml\n(.*?)```", (ROOT / "README.md").read_text(), re.S)[1]
+    (tmp_path / "base.toml").write_text("[[disturbances.payload]]\nmass_kg = 1.0\ntime_s = 5.0\n")
+    (tmp_path / "s.toml").write_text(block)
+    sweep, _ = load_sweep(tmp_path / "s.toml")
+    assert len(draw(sweep)["robot.chassis_mass_kg"]) == 3000     # 1000 draws x 3 grid points
