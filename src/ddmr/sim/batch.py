@@ -17,7 +17,7 @@ import numpy as np
 
 from ..control.tracking import N_CTRL_STATE, ControllerConsts, controller_init
 from ..model.plant import N_STATE
-from .engine import _LOG_LABELS, _payload_phases, _phase_consts, _run_kernel, draw_noise
+from .engine import _LOG_LABELS, _payload_phases, _phase_consts, _run_kernel, draw_noise, reference_grid
 from .integrators import get_integrator
 
 METRIC_KEYS = ("e_x_iae", "e_x_ise", "e_x_itae", "e_x_rms", "e_x_max",
@@ -103,7 +103,7 @@ def log_metrics(log, n, ok, dc, u_max, out):
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _batch_kernel(z0, ref, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
+def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
                   pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, out, ok,
                   trace_every, traces):
     for i in numba.prange(z0.shape[0]):
@@ -112,7 +112,7 @@ def _batch_kernel(z0, ref, n_steps, substeps, period, continuous, a, b, c, phase
         if noise_std[i].sum() > 0.0:
             draw_noise(noise_std[i], noise_seed[i], noise)
         z = z0[i].copy()
-        rows = _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
+        rows = _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
                            phases[i], phase_steps[i], _phase_consts(pn_rows[i]),
                            _cc_from_row(cc_rows[i]), noise, cpr, delay, log)
         ok[i] = rows > 0
@@ -164,7 +164,8 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     period, substeps = float(kw["control_period_s"]), int(kw["substeps"])
     n_steps = int(round(kw["duration_s"] / period))
     tab = get_integrator(kw["integrator"])
-    ref = first.trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (period / substeps / 2.0))
+    ref, ref_step = reference_grid(first.trajectory, n_steps, substeps, period / substeps,
+                                   kw["mode"] == "continuous")
     n = len(specs)
     per_run = [_payload_phases(s.plant, s.disturbances.payloads, period) for s in specs]
     n_phase = max(len(steps) for steps, _ in per_run)
@@ -191,7 +192,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     ok = np.zeros(n, dtype=np.bool_)
     traces = np.empty((n, n_steps // trace_every + 1 if trace_every else 0))
     d0 = first.disturbances
-    _batch_kernel(z0, ref, n_steps, substeps, period, kw["mode"] == "continuous", tab.a, tab.b, tab.c,
+    _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous", tab.a, tab.b, tab.c,
                   phases, phase_steps, pn_rows, cc_rows, noise_std, noise_seed,
                   int(d0.encoder_counts_per_rev or 0), min(int(d0.delay_samples), n_steps + 1),
                   first.plant.is_dc, u_max, out, ok, max(trace_every, 1), traces)

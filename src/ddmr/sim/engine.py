@@ -120,7 +120,7 @@ def _measure(s, k, noise, cpr, counts, period, pn, out):
 
 
 @jit
-def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
+def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
                 phases, phase_step, pn, cc, noise, cpr, delay, log):
     """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
 
@@ -145,7 +145,7 @@ def _run_kernel(z, ref, n_steps, substeps, period, continuous, a, b, c,
         while phase + 1 < phase_step.shape[0] and k >= phase_step[phase + 1]:
             phase += 1
             pc = _phase_consts(phases[phase])
-        r = ref[2 * substeps * k]
+        r = ref[ref_step * k]
         s = z[:N_STATE]
         _measure(s, k, noise, cpr, counts, period, pn, meas)
         u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
@@ -288,7 +288,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                              f"{plant.state_labels}, got {initial_state!r}.")
         s0[: plant.n_state] = init
     h = control_period_s / substeps
-    ref = trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (h / 2.0))
+    ref, ref_step = reference_grid(trajectory, n_steps, substeps, h, mode == "continuous")
     phase_steps, plants = _payload_phases(plant, payloads, control_period_s)
     cc = controller.consts(nominal, limits=dist.limits, period_s=float(control_period_s))
     pn = nominal.consts()
@@ -300,7 +300,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     if dist.noise is not None and any(dist.noise.std):
         draw_noise(np.array(dist.noise.std), dist.noise.seed, noise)
     wall = time.perf_counter()
-    rows = _run_kernel(z, ref, n_steps, substeps, float(control_period_s), mode == "continuous",
+    rows = _run_kernel(z, ref, ref_step, n_steps, substeps, float(control_period_s), mode == "continuous",
                        tab.a, tab.b, tab.c, np.array([p.consts() for p in plants], dtype=float),
                        np.array(phase_steps, dtype=np.int64), pn, cc, noise,
                        int(dist.encoder_counts_per_rev or 0), min(int(dist.delay_samples), n_steps + 1), log)
@@ -318,6 +318,18 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                 ddmr_version=__version__, nominal_plant=nominal)
     return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
                      diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
+
+
+def reference_grid(trajectory: Trajectory, n_steps: int, substeps: int, h: float, continuous: bool):
+    """The reference where the controller needs it, and the row stride of one control period.
+
+    Continuous mode needs every half integrator step (the RK stages); sampled mode only the
+    sample instants. Both compute each time as ``index * (h/2)`` on the half-step grid, so
+    a sample instant gets the same float in either mode.
+    """
+    if continuous:
+        return trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (h / 2.0)), 2 * substeps
+    return trajectory.sample((np.arange(n_steps + 1) * (2 * substeps)) * (h / 2.0)), 1
 
 
 def _payload_phases(plant: Plant, payloads, period: float):
