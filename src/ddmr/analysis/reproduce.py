@@ -93,11 +93,13 @@ def gain_overrides(loop: str, gains: str) -> list[str]:
 
 
 def load_paper_scenario(scenario: str, loop: str, gains: str = "paper",
-                        setting: Setting = CONTINUOUS) -> Scenario:
-    """A shipped paper scenario with the gain set and controller setting applied."""
+                        setting: Setting = CONTINUOUS, extra: tuple[str, ...] = ()) -> Scenario:
+    """A shipped paper scenario with the gain set, controller setting and ``extra``
+    ``key=value`` overrides applied."""
     path = scenario_path(scenario, loop)
     overrides = [f"simulation.mode={json.dumps(setting.mode)}",
-                 f"simulation.control_period_s={setting.control_period_s!r}"] + gain_overrides(loop, gains)
+                 f"simulation.control_period_s={setting.control_period_s!r}",
+                 *gain_overrides(loop, gains), *extra]
     with resources.as_file(path) as p:
         return load_scenario(p, overrides)
 
@@ -210,9 +212,8 @@ def _claims_md(claims: list[dict]) -> str:
 
 def _voltage_level_smc(setting: Setting) -> dict:
     """The paper's literal SMC surface at the voltage level, for the record."""
-    with resources.as_file(scenario_path("nominal", "smc")) as p:
-        scenario = load_scenario(p, [f"simulation.mode={json.dumps(setting.mode)}",
-                                     'controller.smc.input_level="voltage"'])
+    scenario = load_paper_scenario("nominal", "smc", "paper", setting,
+                                   extra=('controller.smc.input_level="voltage"',))
     r = build(scenario).simulate()
     return dict(sigma0=float(abs(r["sigma_2"][0])), metrics=run_metrics(r))
 

@@ -125,8 +125,9 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
     """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
 
     ``phases[p]`` are the plant constants from control step ``phase_step[p]`` on (payload
-    events). Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written;
-    fewer than ``n_steps + 1`` means the run diverged.
+    events). Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written. A
+    run that diverged returns ``-rows``: its last row holds only the time and the state
+    that left the bounds.
     """
     h = period / substeps
     n_st = b.shape[0]
