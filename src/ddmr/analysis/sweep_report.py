@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import re
 import time
 from pathlib import Path
@@ -31,17 +30,16 @@ from ..scenario.load import validate_data
 from ..sim.batch import METRIC_KEYS, simulate_batch
 from ..sweep.run import run_specs
 from ..sweep.spec import Sweep, draw
-from ._atomic import atomic_directory
+from ._atomic import atomic_directory, atomic_file
 
 TRACE_PERIOD_S = 0.05     # the position-error envelope is kept every 50 ms
 KEY_METRICS = ("max_position_error_after_10s_m", "capture_time_s", "e_y_rms", "tau_R_peak_nm",
                "electrical_energy_j")
 
 
-def _save_atomic(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.partial")
-    write(tmp)
-    os.replace(tmp, path)
+def _save_npz(path: Path, arrays: dict) -> None:
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def _chunk_path(directory: Path, loop: str, start: int) -> Path:
@@ -104,7 +102,7 @@ def compute(directory: Path, sweep: Sweep, base: dict, *, chunk_size: int = 256,
 
     def store(loop, start, stop, res):
         nonlocal done
-        _save_atomic(_chunk_path(directory, loop, start), lambda p: np.savez(open(p, "wb"), **res))
+        atomic_file(_chunk_path(directory, loop, start), lambda p: _save_npz(p, res))
         done += stop - start
         if progress is not None:
             progress(stop - start)
@@ -144,7 +142,7 @@ def assemble(directory: Path, sweep: Sweep) -> dict:
         for i in range(n):
             w.writerow([i, loop, *(draws[k][i] for k in draws), bool(m["ok"][i]),
                         *("" if np.isnan(m[k][i]) else format(float(m[k][i]), ".17g") for k in METRIC_KEYS)])
-    _save_atomic(directory / "runs.csv", lambda p: p.write_text(buf.getvalue()))
+    atomic_file(directory / "runs.csv", lambda p: p.write_text(buf.getvalue()))
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -155,15 +153,15 @@ def assemble(directory: Path, sweep: Sweep) -> dict:
         table["ok"] = np.concatenate([m["ok"] for m in per_loop.values()])
         for k in METRIC_KEYS:
             table[k] = np.concatenate([m[k] for m in per_loop.values()])
-        _save_atomic(directory / "runs.parquet", lambda p: pq.write_table(pa.table(table), p))
+        atomic_file(directory / "runs.parquet", lambda p: pq.write_table(pa.table(table), p))
     except ImportError:
         pass
     summary = {loop: _summary(m) for loop, m in per_loop.items()}
-    _save_atomic(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
+    atomic_file(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
     _figures(directory / "figures", per_loop, sweep, draws)
     meta = dict(ddmr_version=__version__, status="complete", runs=n, controllers=list(per_loop),
                 seed=sweep.seed, finished_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    _save_atomic(directory / "metadata.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+    atomic_file(directory / "metadata.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
     return summary
 
 
