@@ -15,9 +15,8 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
-from ..control.tracking import N_CTRL_STATE, ControllerConsts, controller_init
-from ..model.plant import N_STATE
-from .engine import _LOG_LABELS, _payload_phases, _phase_consts, _run_kernel, draw_noise, reference_grid
+from ..control.tracking import ControllerConsts
+from .engine import _LOG_LABELS, _phase_consts, _run_kernel, draw_noise, reference_grid, run_inputs
 from .integrators import get_integrator
 
 METRIC_KEYS = ("e_x_iae", "e_x_ise", "e_x_itae", "e_x_rms", "e_x_max",
@@ -167,26 +166,20 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     ref, ref_step = reference_grid(first.trajectory, n_steps, substeps, period / substeps,
                                    kw["mode"] == "continuous")
     n = len(specs)
-    per_run = [_payload_phases(s.plant, s.disturbances.payloads, period) for s in specs]
-    n_phase = max(len(steps) for steps, _ in per_run)
+    runs = [run_inputs(s.plant, s.nominal_plant, s.controller, s.disturbances, s.disturbances.payloads,
+                       s.sim_kwargs["initial_state"], ref[0], period) for s in specs]
+    n_phase = max(r.phases.shape[0] for r in runs)
     phases = np.zeros((n, n_phase, 12))
     phase_steps = np.full((n, n_phase), n_steps + 2, dtype=np.int64)     # padding: never reached
-    for i, (steps, plants) in enumerate(per_run):
-        phase_steps[i, :len(steps)] = steps
-        phases[i] = plants[-1].consts()
-        phases[i, :len(plants)] = [p.consts() for p in plants]
-    pn_rows = np.array([s.nominal_plant.consts() for s in specs], dtype=float)
-    cc_rows = np.array([s.controller.consts(s.nominal_plant, limits=s.disturbances.limits, period_s=period)
-                        for s in specs], dtype=float)
-    z0 = np.zeros((n, N_STATE + N_CTRL_STATE))
-    noise_std = np.zeros((n, 5))
-    noise_seed = np.zeros(n, dtype=np.int64)
-    for i, s in enumerate(specs):
-        z0[i, :s.plant.n_state] = s.sim_kwargs["initial_state"]
-        controller_init(z0[i, :N_STATE], ref[0], _cc_from_row(cc_rows[i]), z0[i, N_STATE:])
-        if s.disturbances.noise is not None:
-            noise_std[i] = s.disturbances.noise.std
-            noise_seed[i] = s.disturbances.noise.seed
+    for i, r in enumerate(runs):
+        phase_steps[i, :r.phases.shape[0]] = r.phase_steps
+        phases[i] = r.phases[-1]
+        phases[i, :r.phases.shape[0]] = r.phases
+    pn_rows = np.array([r.pn for r in runs], dtype=float)
+    cc_rows = np.array([r.cc for r in runs], dtype=float)
+    z0 = np.array([r.z0 for r in runs])
+    noise_std = np.array([r.noise_std for r in runs])
+    noise_seed = np.array([r.noise_seed for r in runs], dtype=np.int64)
     u_max = np.array([s.plant.input_limit for s in specs], dtype=float)
     out = np.full((n, len(METRIC_KEYS)), np.nan)
     ok = np.zeros(n, dtype=np.bool_)

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from .. import __version__
 from .._jit import jit, jit_inline
-from ..control.tracking import INFO_LABELS, N_CTRL_STATE, TrackingController, controller_eval, controller_init
+from ..control.tracking import (INFO_LABELS, N_CTRL_STATE, ControllerConsts, TrackingController,
+                                controller_eval, controller_init)
 from ..model.motor import saturate
 from ..model.params import Payload
 from ..model.plant import (I_L, I_R, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V, Plant, PlantConsts,
@@ -281,29 +283,23 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         raise ValueError(f"`duration_s`={duration_s} at `control_period_s`={control_period_s} is "
                          f"{n_steps:,} samples, more than {MAX_SAMPLES:,}; shorten the run or "
                          "lengthen the control period.")
-    s0 = np.zeros(N_STATE)
     if initial_state is not None:
         init = np.asarray(initial_state, dtype=float)
         if init.shape != (plant.n_state,) or not np.all(np.isfinite(init)):
             raise ValueError(f"`initial_state` must be {plant.n_state} finite values "
                              f"{plant.state_labels}, got {initial_state!r}.")
-        s0[: plant.n_state] = init
     h = control_period_s / substeps
     ref, ref_step = reference_grid(trajectory, n_steps, substeps, h, mode == "continuous")
-    phase_steps, plants = _payload_phases(plant, payloads, control_period_s)
-    cc = controller.consts(nominal, limits=dist.limits, period_s=float(control_period_s))
-    pn = nominal.consts()
-    z = np.zeros(N_STATE + N_CTRL_STATE)
-    z[:N_STATE] = s0
-    controller_init(z[:N_STATE], ref[0], cc, z[N_STATE:])
+    run = run_inputs(plant, nominal, controller, dist, payloads, initial_state, ref[0],
+                     float(control_period_s))
+    z = run.z0.copy()
     log = np.full((n_steps + 1, len(_LOG_LABELS)), np.nan)
     noise = np.zeros((n_steps + 1, 5))
-    if dist.noise is not None and any(dist.noise.std):
-        draw_noise(np.array(dist.noise.std), dist.noise.seed, noise)
+    if run.noise_std.sum() > 0.0:
+        draw_noise(run.noise_std, run.noise_seed, noise)
     wall = time.perf_counter()
     rows = _run_kernel(z, ref, ref_step, n_steps, substeps, float(control_period_s), mode == "continuous",
-                       tab.a, tab.b, tab.c, np.array([p.consts() for p in plants], dtype=float),
-                       np.array(phase_steps, dtype=np.int64), pn, cc, noise,
+                       tab.a, tab.b, tab.c, run.phases, run.phase_steps, run.pn, run.cc, noise,
                        int(dist.encoder_counts_per_rev or 0), min(int(dist.delay_samples), n_steps + 1), log)
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED
@@ -311,7 +307,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     signals = {name: log[:, j].copy() for j, name in enumerate(_LOG_LABELS)}
     if not plant.is_dc:
         del signals["i_R"], signals["i_L"]
-    _derived_signals(signals, plant, plants, phase_steps)
+    _derived_signals(signals, plant, run.plants, run.phase_steps)
     meta = dict(plant=plant, controller=controller, trajectory=trajectory, mode=mode,
                 control_period_s=control_period_s, substeps=substeps, integrator=integrator,
                 payload=payloads[0] if payloads else None, payloads=payloads, disturbances=dist,
@@ -331,6 +327,35 @@ def reference_grid(trajectory: Trajectory, n_steps: int, substeps: int, h: float
     if continuous:
         return trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (h / 2.0)), 2 * substeps
     return trajectory.sample((np.arange(n_steps + 1) * (2 * substeps)) * (h / 2.0)), 1
+
+
+class RunInputs(NamedTuple):
+    """What the kernel needs of one run besides the shared reference and timing."""
+
+    z0: np.ndarray            # (16,) plant and controller state at t = 0
+    phases: np.ndarray        # (P, 12) plant constants of each payload phase
+    phase_steps: np.ndarray   # (P,) control step at which each phase starts
+    plants: list              # the Plant of each phase
+    pn: PlantConsts           # the controller's (nominal) model
+    cc: ControllerConsts
+    noise_std: np.ndarray     # (5,) measurement noise standard deviations
+    noise_seed: int
+
+
+def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dist: Disturbances,
+               payloads, initial_state, ref0, period: float) -> RunInputs:
+    """The per-run inputs of :func:`_run_kernel`, for the single-run and the batch engine alike."""
+    phase_steps, plants = _payload_phases(plant, payloads, period)
+    cc = controller.consts(nominal, limits=dist.limits, period_s=period)
+    z0 = np.zeros(N_STATE + N_CTRL_STATE)
+    if initial_state is not None:
+        z0[: plant.n_state] = initial_state
+    controller_init(z0[:N_STATE], ref0, cc, z0[N_STATE:])
+    noise = dist.noise
+    return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
+                     np.array(phase_steps, dtype=np.int64), plants, nominal.consts(), cc,
+                     np.array(noise.std if noise is not None else (0.0,) * 5, dtype=float),
+                     noise.seed if noise is not None else 0)
 
 
 def _payload_phases(plant: Plant, payloads, period: float):
