@@ -183,9 +183,3 @@ def controller_init(s, ref, cc, xc):
     xc[6] = s[V]
     xc[7] = s[OMEGA]
 
-
-def initial_controller_state(controller: TrackingController, nominal: Plant, state, ref) -> np.ndarray:
-    """Python entry to :func:`controller_init`."""
-    xc = np.zeros(N_CTRL_STATE)
-    controller_init(np.asarray(state, float), np.asarray(ref, float), controller.consts(nominal), xc)
-    return xc
