@@ -6,7 +6,6 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-import numpy as np
 
 from .._jit import jit_inline
 from ..model.plant import OMEGA, THETA, V, X, Y, Plant
