@@ -1,7 +1,14 @@
-"""The paper study now runs from the shipped scenario files; it must give the numbers the
-direct API gave before that change (tests/analysis/data/reproduce_golden.json was written
-from ``simulate(Plant(), make_controller(loop, gains), SineThenLine(), ...)`` before the
-scenario files existed)."""
+"""The paper study runs from the shipped scenario files; it must give the numbers the
+direct API gives (tests/analysis/data/reproduce_golden.json was first written from
+``simulate(Plant(), make_controller(loop, gains), SineThenLine(), ...)`` before the
+scenario files existed).
+
+It was rewritten once, deliberately, when the plant's sin/cos became the vectorisable
+:func:`ddmr._vecmath.sincos` (absolute error < 4e-16 against libm): 14 of the 16 runs moved
+by less than 6e-13 relative. The two sampled PID runs with the paper's gains moved by up
+to 4 % (electrical energy) and 1.6 % (peak torque): that loop is unstable at 1 kHz
+(spectral radius 1.69, tests/sim/test_sampled_stability.py), so its limit cycle amplifies
+last-bit differences, and its metrics mean only their first two digits."""
 
 import json
 from pathlib import Path

@@ -7,7 +7,8 @@ import pytest
 
 from ddmr.analysis.metrics import run_metrics
 from ddmr.scenario import build, validate_data
-from ddmr.sim.batch import METRIC_KEYS, simulate_batch
+from ddmr.sim.batch import LANES, METRIC_KEYS, log_metrics, simulate_batch
+from ddmr.sim.engine import _LOG_LABELS
 
 
 def _spec(**sections):
@@ -80,3 +81,48 @@ def test_batch_traces_are_the_logged_position_error():
     assert np.allclose(res["trace_t_s"], specs[0].simulate().t_s[::10])
     with pytest.raises(ValueError, match="trace_every"):
         simulate_batch(specs, trace_every=-1)
+
+
+def _single_metrics(spec):
+    """The batch's metric reduction on the single-run engine's full log."""
+    r = spec.simulate()
+    log = np.column_stack([r[name] if name in r.signals else np.zeros_like(r.t_s) for name in _LOG_LABELS])
+    out = np.full(len(METRIC_KEYS), np.nan)
+    log_metrics(log, log.shape[0], spec.sim_kwargs["control_period_s"], spec.plant.is_dc,
+                spec.plant.input_limit, out)
+    return r.ok, out
+
+
+@pytest.mark.parametrize("extra", [{}, {"encoder": {"counts_per_rev": 2048}, "control_delay_samples": 2}])
+def test_simd_lanes_equal_single_runs_bit_for_bit(extra):
+    # more runs than one group of lanes, the last group partly filled, one run diverging
+    # mid-group: each run's metrics are exactly those of its single run
+    rng = np.random.default_rng(11)
+    specs = []
+    for j in range(LANES + 5):
+        dist = {"payload": [{"mass_kg": float(rng.uniform(0, 2)), "time_s": float(rng.uniform(0, 8))}],
+                "mismatch": {"armature_resistance_ohm": float(rng.uniform(0.8, 1.2))}, **extra}
+        if j % 3 == 0:
+            dist["noise"] = {"theta_rad": 0.001, "omega_rad_s": 0.02, "seed": j}
+        pid = {"kp": 20.0, "ki": 65.0, "kd": 0.05} if j != 7 else {"kp": 400.0, "ki": 0.0, "kd": 0.0}
+        motors = {"supply_voltage_v": 1e4} if j == 7 else {}      # run 7: unsaturated, unstable
+        specs.append(_spec(motors=motors,
+                           controller={"velocity_loop": "pid" if j % 2 else "smc", "pid": pid,
+                                       "smc": {"alpha_v": 100.0, "alpha_w": 100.0,
+                                               "boundary_layer_v": 1.0, "boundary_layer_w": 1.0}},
+                           disturbances=dist,
+                           simulation={"duration_s": 6.0, "initial_pose": [0.0, float(rng.normal(0, 0.1)), 0.0]}))
+    batch = simulate_batch(specs, trace_every=50)
+    assert not batch["ok"][7] and batch["ok"].sum() == len(specs) - 1
+    for i, spec in enumerate(specs):
+        ok, want = _single_metrics(spec)
+        assert batch["ok"][i] == ok
+        got = np.array([batch[key][i] for key in METRIC_KEYS])
+        if ok:
+            assert np.array_equal(got, want, equal_nan=True), i
+            assert np.array_equal(batch["position_error_trace"][i], spec.simulate()["position_error"][::50])
+        else:
+            assert np.isnan(got).all()
+            trace = batch["position_error_trace"][i]
+            n = len(spec.simulate().t_s) - 1          # the samples before the divergence
+            assert np.isfinite(trace[: (n - 1) // 50 + 1]).all() and np.isnan(trace[(n - 1) // 50 + 1:]).all()

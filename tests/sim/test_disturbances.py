@@ -59,7 +59,7 @@ def test_encoder_measurement_is_count_differences():
     pn = Plant().consts()
     step = 2 * math.pi / 1000
     s = np.zeros(8)
-    noise = np.zeros((2, 5))
+    noise = np.zeros(5)            # this sample's noise row
     counts = np.zeros(2)
     out = np.empty(8)
     _measure(s, 0, noise, 1000, counts, 1e-3, pn, out)

@@ -3,9 +3,8 @@
 Point C is the midpoint of the driven axle; no lateral slip, pure rolling.
 """
 
-import math
-
 from .._jit import jit_inline
+from .._vecmath import sincos
 
 
 @jit_inline
@@ -34,5 +33,6 @@ def body_velocities(omega_r, omega_l, wheel_radius_m, half_track_m):
 
 @jit_inline
 def pose_rates(theta, v, omega):
-    """``(ẋ, ẏ, θ̇) = (v cos θ, v sin θ, ω)`` in the world frame."""
-    return v * math.cos(theta), v * math.sin(theta), omega
+    """``(ẋ, ẏ, θ̇) = (v cos θ, v sin θ, ω)`` in the world frame (vectorisable trig)."""
+    s, c = sincos(theta)
+    return v * c, v * s, omega

@@ -147,32 +147,86 @@ class Plant:
 
 
 @jit_inline
-def drive_torques(s, u, c):
-    """Torques ``(τ_R, τ_L)`` [N m] the actuators put on the wheels (before friction)."""
+def wheel_drive_torques(i_r, i_l, u_r, u_l, c):
+    """Torques ``(τ_R, τ_L)`` [N m] the actuators put on the wheels (before friction), from
+    the currents [A] (DC motors) or the raw commands [N m] (ideal torque)."""
     if c.actuator == ACTUATOR_DC:
-        return c.k_tau * s[I_R], c.k_tau * s[I_L]
-    return saturate(u[0], c.u_max), saturate(u[1], c.u_max)
+        return c.k_tau * i_r, c.k_tau * i_l
+    return saturate(u_r, c.u_max), saturate(u_l, c.u_max)
+
+
+@jit_inline
+def drive_torques(s, u, c):
+    """:func:`wheel_drive_torques` of a kernel state ``s`` (8,) and command ``u`` (2,)."""
+    return wheel_drive_torques(s[I_R], s[I_L], u[0], u[1], c)
+
+
+@jit_inline
+def plant_rates(s, u_r, u_l, c):
+    """``ds/dt`` of the kernel state ``s`` (an 8-tuple) for the raw command ``(u_r, u_l)``,
+    held; saturation (``±c.u_max``) is applied here. Returns an 8-tuple.
+
+    Plain arithmetic on scalars (:func:`ddmr._vecmath.sincos` for the heading), so that
+    the batch engine's loop over runs compiles to SIMD code.
+    """
+    w_r, w_l = wheel_speeds(s[V], s[OMEGA], c.R, c.L)
+    tau_r, tau_l = wheel_drive_torques(s[I_R], s[I_L], u_r, u_l, c)
+    v_dot, omega_dot = body_accelerations(s[V], s[OMEGA], tau_r - c.b * w_r, tau_l - c.b * w_l, c)
+    x_dot, y_dot, theta_dot = pose_rates(s[THETA], s[V], s[OMEGA])
+    if c.actuator == ACTUATOR_DC:
+        di_r = current_rate(saturate(u_r, c.u_max), s[I_R], w_r, c)
+        di_l = current_rate(saturate(u_l, c.u_max), s[I_L], w_l, c)
+    else:
+        di_r = 0.0
+        di_l = 0.0
+    return x_dot, y_dot, theta_dot, v_dot, omega_dot, di_r, di_l, s[V]
 
 
 @jit_inline
 def plant_rhs(s, u, c, out):
-    """Write ``ds/dt`` of the kernel state (8,) into ``out`` for the input ``u`` (2,), held.
+    """Write ``ds/dt`` of the kernel state (8,) into ``out`` for the input ``u`` (2,), held
+    (the array form of :func:`plant_rates`)."""
+    d = plant_rates((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]), u[0], u[1], c)
+    for j in range(N_STATE):
+        out[j] = d[j]
 
-    ``u`` is the raw command; saturation (``±c.u_max``) is applied here.
+
+@jit_inline
+def _stage(y, h, k):
+    return (y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3],
+            y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7])
+
+
+@jit_inline
+def _scaled(a, k):
+    return (a * k[0], a * k[1], a * k[2], a * k[3], a * k[4], a * k[5], a * k[6], a * k[7])
+
+
+_B1, _B2 = 1.0 / 6.0, 1.0 / 3.0
+
+
+@jit_inline
+def plant_rk4_step(s, u_r, u_l, c, h):
+    """One classical RK4 step [s] of the plant alone, the command held; ``s`` and the
+    result are 8-tuples.
+
+    The same floating-point operations, in the same order, as the generic Butcher-tableau
+    step of :mod:`ddmr.sim.integrators` with ``"rk4"`` (``tests/model`` checks it bit for
+    bit), on scalars, so that a loop over runs vectorises.
     """
-    w_r, w_l = wheel_speeds(s[V], s[OMEGA], c.R, c.L)
-    tau_r, tau_l = drive_torques(s, u, c)
-    v_dot, omega_dot = body_accelerations(s[V], s[OMEGA], tau_r - c.b * w_r, tau_l - c.b * w_l, c)
-    out[X], out[Y], out[THETA] = pose_rates(s[THETA], s[V], s[OMEGA])
-    out[V] = v_dot
-    out[OMEGA] = omega_dot
-    if c.actuator == ACTUATOR_DC:
-        out[I_R] = current_rate(saturate(u[0], c.u_max), s[I_R], w_r, c)
-        out[I_L] = current_rate(saturate(u[1], c.u_max), s[I_L], w_l, c)
-    else:
-        out[I_R] = 0.0
-        out[I_L] = 0.0
-    out[ODO] = s[V]
+    k1 = plant_rates(s, u_r, u_l, c)
+    k2 = plant_rates(_stage(s, h, _scaled(0.5, k1)), u_r, u_l, c)
+    k3 = plant_rates(_stage(s, h, _scaled(0.5, k2)), u_r, u_l, c)
+    k4 = plant_rates(_stage(s, h, k3), u_r, u_l, c)
+    acc = (_B1 * k1[0] + _B2 * k2[0] + _B2 * k3[0] + _B1 * k4[0],
+           _B1 * k1[1] + _B2 * k2[1] + _B2 * k3[1] + _B1 * k4[1],
+           _B1 * k1[2] + _B2 * k2[2] + _B2 * k3[2] + _B1 * k4[2],
+           _B1 * k1[3] + _B2 * k2[3] + _B2 * k3[3] + _B1 * k4[3],
+           _B1 * k1[4] + _B2 * k2[4] + _B2 * k3[4] + _B1 * k4[4],
+           _B1 * k1[5] + _B2 * k2[5] + _B2 * k3[5] + _B1 * k4[5],
+           _B1 * k1[6] + _B2 * k2[6] + _B2 * k3[6] + _B1 * k4[6],
+           _B1 * k1[7] + _B2 * k2[7] + _B2 * k3[7] + _B1 * k4[7])
+    return _stage(s, h, acc)
 
 
 def plant_derivative(state, u, plant: Plant) -> np.ndarray:

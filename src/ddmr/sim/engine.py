@@ -24,8 +24,9 @@ from ..control.tracking import (INFO_LABELS, N_CTRL_STATE, ControllerConsts, Tra
                                 controller_eval, controller_init)
 from ..model.motor import saturate
 from ..model.params import Payload
+from .._vecmath import SINCOS_MAX_ABS
 from ..model.plant import (I_L, I_R, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V, Plant, PlantConsts,
-                           drive_torques, plant_rhs)
+                           drive_torques, plant_rhs, plant_rk4_step)
 from ..trajectory.base import REF_LABELS, Trajectory
 from .disturbances import Disturbances
 from .integrators import get_integrator, rk_combine, rk_update
@@ -52,7 +53,8 @@ def _diverged(s):
         if not math.isfinite(s[j]):
             return True
     return (abs(s[V]) > V_MAX_M_S or abs(s[OMEGA]) > OMEGA_MAX_RAD_S
-            or abs(s[I_R]) > CURRENT_MAX_A or abs(s[I_L]) > CURRENT_MAX_A)
+            or abs(s[I_R]) > CURRENT_MAX_A or abs(s[I_L]) > CURRENT_MAX_A
+            or abs(s[THETA]) > SINCOS_MAX_ABS)
 
 
 @jit_inline
@@ -63,6 +65,14 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
         rk_combine(s, h, a[i], stages, i, N_STATE, tmp)
         plant_rhs(tmp, u, pc, stages[i])
     rk_update(s, h, b, stages, N_STATE)
+
+
+@jit_inline
+def plant_rk4_inplace(s, u, pc, h):
+    """:func:`ddmr.model.plant.plant_rk4_step` on the array ``s`` (8,), in place."""
+    r = plant_rk4_step((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]), u[0], u[1], pc, h)
+    for j in range(N_STATE):
+        s[j] = r[j]
 
 
 @jit_inline
@@ -100,14 +110,13 @@ def _phase_consts(row):
 
 @jit_inline
 def _measure(s, k, noise, cpr, counts, period, pn, out):
-    """What the controller sees at sample ``k``: the state, with noise and encoder velocities.
-
-    ``counts`` (2,) holds the previous encoder counts and is updated.
+    """What the controller sees at sample ``k``: the state, with the noise row ``noise`` (5,)
+    and encoder velocities. ``counts`` (2,) holds the previous encoder counts and is updated.
     """
     for j in range(N_STATE):
         out[j] = s[j]
     for j in range(5):
-        out[j] += noise[k, j]
+        out[j] += noise[j]
     if cpr > 0:
         step = 2.0 * math.pi / cpr
         c_r = math.floor((s[ODO] + pn.L * s[THETA]) / pn.R / step)
@@ -115,16 +124,19 @@ def _measure(s, k, noise, cpr, counts, period, pn, out):
         if k > 0:
             w_r = (c_r - counts[0]) * step / period
             w_l = (c_l - counts[1]) * step / period
-            out[V] = 0.5 * pn.R * (w_r + w_l) + noise[k, 3]
-            out[OMEGA] = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[k, 4]
+            out[V] = 0.5 * pn.R * (w_r + w_l) + noise[3]
+            out[OMEGA] = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[4]
         counts[0] = c_r
         counts[1] = c_l
 
 
 @jit
-def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
+def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, classic_rk4,
                 phases, phase_step, pn, cc, noise, cpr, delay, log):
     """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
+
+    ``a, b, c`` is the integrator's tableau; with ``classic_rk4`` (the tableau is
+    ``"rk4"``) a sampled run takes :func:`plant_rk4_inplace`, the same numbers faster.
 
     ``phases[p]`` are the plant constants from control step ``phase_step[p]`` on (payload
     events). Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written. A
@@ -150,7 +162,7 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
             pc = _phase_consts(phases[phase])
         r = ref[ref_step * k]
         s = z[:N_STATE]
-        _measure(s, k, noise, cpr, counts, period, pn, meas)
+        _measure(s, k, noise[k], cpr, counts, period, pn, meas)
         u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
         queue[k % (delay + 1), 0] = u_r
         queue[k % (delay + 1), 1] = u_l
@@ -178,7 +190,10 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
             for m in range(N_CTRL_STATE):
                 z[N_STATE + m] += period * dxc[m]
             for _ in range(substeps):
-                plant_step(s, u, pc, h, a, b, stages, tmp)
+                if classic_rk4:
+                    plant_rk4_inplace(s, u, pc, h)
+                else:
+                    plant_step(s, u, pc, h, a, b, stages, tmp)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
             row = log[k + 1]          # the state that broke the bounds, for the report
             row[0] = (k + 1) * period
@@ -299,7 +314,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         draw_noise(run.noise_std, run.noise_seed, noise)
     wall = time.perf_counter()
     rows = _run_kernel(z, ref, ref_step, n_steps, substeps, float(control_period_s), mode == "continuous",
-                       tab.a, tab.b, tab.c, run.phases, run.phase_steps, run.pn, run.cc, noise,
+                       tab.a, tab.b, tab.c, integrator == "rk4", run.phases, run.phase_steps, run.pn, run.cc, noise,
                        int(dist.encoder_counts_per_rev or 0), min(int(dist.delay_samples), n_steps + 1), log)
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED

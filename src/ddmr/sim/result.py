@@ -16,7 +16,7 @@ class Status(enum.Enum):
 
     OK = "completed"
     DIVERGED = ("diverged: the state became non-finite or left its physical bounds "
-                "(|v| <= 50 m/s, |ω| <= 500 rad/s, |i| <= 1000 A); lower the gains, or raise "
+                "(|v| <= 50 m/s, |ω| <= 500 rad/s, |i| <= 1000 A, |θ| <= 1e6 rad); lower the gains, or raise "
                 "the filter time constants or the control rate")
 
 
