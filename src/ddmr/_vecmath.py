@@ -47,3 +47,14 @@ def sincos(x):
     q1 = q + 1.0
     sign_c = 1.0 - 2.0 * (math.floor(q1 * 0.5) - 2.0 * math.floor(q1 * 0.25))   # − in 1, 2
     return sign_s * sn, sign_c * cs
+
+
+@jit_inline
+def fmax(a, b):
+    """``max(a, b)`` with Python's rule (``a`` unless ``b > a``) as a select: numba's
+    builtin ``max`` is a call that stops LLVM from vectorising the loop around it.
+
+    >>> fmax(1.0, 2.0), fmax(2.0, 1.0)
+    (2.0, 2.0)
+    """
+    return b if b > a else a

@@ -3,12 +3,14 @@ direct API gives (tests/analysis/data/reproduce_golden.json was first written fr
 ``simulate(Plant(), make_controller(loop, gains), SineThenLine(), ...)`` before the
 scenario files existed).
 
-It was rewritten once, deliberately, when the plant's sin/cos became the vectorisable
-:func:`ddmr._vecmath.sincos` (absolute error < 4e-16 against libm): 14 of the 16 runs moved
-by less than 6e-13 relative. The two sampled PID runs with the paper's gains moved by up
-to 4 % (electrical energy) and 1.6 % (peak torque): that loop is unstable at 1 kHz
-(spectral radius 1.69, tests/sim/test_sampled_stability.py), so its limit cycle amplifies
-last-bit differences, and its metrics mean only their first two digits."""
+It was rewritten once, deliberately, for the SIMD batch engine: the plant's and the
+backstepping's sin/cos became the vectorisable :func:`ddmr._vecmath.sincos` (absolute error
+< 4e-16 against libm), divisions by constants became multiplications by their reciprocals,
+and the position error is ``sqrt(dx² + dy²)`` instead of ``hypot``. 14 of the 16 runs moved
+by less than 6e-13 relative. The two sampled PID runs with the paper's gains moved by up to
+10 % (net electrical energy, a small difference of large terms) and 0.7 % (errors): that
+loop is unstable at 1 kHz (spectral radius 1.69, tests/sim/test_sampled_stability.py), so its
+limit cycle amplifies last-bit differences, and its metrics mean only their first digits."""
 
 import json
 from pathlib import Path

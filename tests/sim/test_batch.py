@@ -93,8 +93,12 @@ def _single_metrics(spec):
     return r.ok, out
 
 
-@pytest.mark.parametrize("extra", [{}, {"encoder": {"counts_per_rev": 2048}, "control_delay_samples": 2}])
-def test_simd_lanes_equal_single_runs_bit_for_bit(extra):
+@pytest.mark.parametrize("extra, actuator", [
+    ({}, {}),
+    ({"encoder": {"counts_per_rev": 2048}, "control_delay_samples": 2}, {}),
+    ({"limits": {"linear": {"x": {"max_velocity": 0.4, "max_acceleration": 2.0}}}},
+     {"kind": "torque", "torque_limit_nm": 2.0})])
+def test_simd_lanes_equal_single_runs_bit_for_bit(extra, actuator):
     # more runs than one group of lanes, the last group partly filled, one run diverging
     # mid-group: each run's metrics are exactly those of its single run
     rng = np.random.default_rng(11)
@@ -105,8 +109,12 @@ def test_simd_lanes_equal_single_runs_bit_for_bit(extra):
         if j % 3 == 0:
             dist["noise"] = {"theta_rad": 0.001, "omega_rad_s": 0.02, "seed": j}
         pid = {"kp": 20.0, "ki": 65.0, "kd": 0.05} if j != 7 else {"kp": 400.0, "ki": 0.0, "kd": 0.0}
-        motors = {"supply_voltage_v": 1e4} if j == 7 else {}      # run 7: unsaturated, unstable
-        specs.append(_spec(motors=motors,
+        # run 7: unsaturated, unstable
+        if actuator:
+            sections = {"actuator": {**actuator, "torque_limit_nm": 1e4 if j == 7 else 2.0}}
+        else:
+            sections = {"motors": {"supply_voltage_v": 1e4} if j == 7 else {}}
+        specs.append(_spec(**sections,
                            controller={"velocity_loop": "pid" if j % 2 else "smc", "pid": pid,
                                        "smc": {"alpha_v": 100.0, "alpha_w": 100.0,
                                                "boundary_layer_v": 1.0, "boundary_layer_w": 1.0}},

@@ -23,6 +23,7 @@ import dataclasses
 import math
 
 from .._jit import jit_inline
+from .._vecmath import sincos
 from ..model.params import _check
 
 
@@ -75,13 +76,12 @@ def backstepping(x, y, theta, v, omega, ref, k1, k2, k3):
     """
     dx = ref[0] - x
     dy = ref[1] - y
-    c = math.cos(theta)
-    s = math.sin(theta)
+    s, c = sincos(theta)
     ex = c * dx + s * dy
     ey = -s * dx + c * dy
     eth = wrap_angle(ref[2] - theta)
     vr, wr, vdr, wdr = ref[3], ref[4], ref[5], ref[6]
-    ce, se = math.cos(eth), math.sin(eth)
+    se, ce = sincos(eth)
     vc = vr * ce + k1 * ex
     wc = wr + k2 * vr * ey + k3 * vr * se
     exd = omega * ey - v + vr * ce

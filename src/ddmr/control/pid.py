@@ -107,10 +107,11 @@ class PIDVelocity(VelocityLoop):
 
 
 @jit_inline
-def pid_velocity(e_v, e_w, xc, cc, u_max, dxc):
-    """Wheel commands ``(u_R, u_L)`` (unsaturated); writes the state rates into ``dxc``.
+def pid_law(e_v, e_w, xc, cc, u_max):
+    """Wheel commands ``(u_R, u_L)`` (unsaturated), then the six rates of ``xc[0:6]``.
 
-    ``xc = (I_v, I_ω, z_v, z_ω, ...)``.
+    ``xc = (I_v, I_ω, z_v, z_ω, ...)`` (array or tuple). Scalars in, scalars out, so that a
+    loop over runs vectorises.
     """
     d_v = (e_v - xc[2]) / cc.tau_d
     d_w = (e_w - xc[3]) / cc.tau_d
@@ -120,10 +121,14 @@ def pid_velocity(e_v, e_w, xc, cc, u_max, dxc):
     u_l = 0.5 * (u1 - u2)
     u_rs = saturate(u_r, u_max)
     u_ls = saturate(u_l, u_max)
-    dxc[0] = cc.ki_v * e_v + cc.aw_v * ((u_rs + u_ls) - u1)
-    dxc[1] = cc.ki_w * e_w + cc.aw_w * ((u_rs - u_ls) - u2)
-    dxc[2] = d_v
-    dxc[3] = d_w
-    dxc[4] = 0.0
-    dxc[5] = 0.0
-    return u_r, u_l
+    return (u_r, u_l, cc.ki_v * e_v + cc.aw_v * ((u_rs + u_ls) - u1),
+            cc.ki_w * e_w + cc.aw_w * ((u_rs - u_ls) - u2), d_v, d_w, 0.0, 0.0)
+
+
+@jit_inline
+def pid_velocity(e_v, e_w, xc, cc, u_max, dxc):
+    """:func:`pid_law`, writing the state rates into the array ``dxc``."""
+    r = pid_law(e_v, e_w, xc, cc, u_max)
+    for j in range(6):
+        dxc[j] = r[2 + j]
+    return r[0], r[1]

@@ -136,20 +136,20 @@ def voltage_level_model(s, pn):
 
 
 @jit_inline
-def smc_velocity(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn, dxc, sig):
-    """Wheel commands ``(u_R, u_L)``; writes state rates into ``dxc`` and ``σ`` into ``sig``.
+def smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn):
+    """Wheel commands ``(u_R, u_L)``, then the six rates of ``xc[0:6]``, then ``σ_1, σ_2``.
 
-    ``xc = (û_eq1, û_eq2, ∫e_v, ∫e_ω, ẽ_v, ẽ_ω)`` (``ẽ``: filtered errors for ``"filter"``).
+    ``xc = (û_eq1, û_eq2, ∫e_v, ∫e_ω, ẽ_v, ẽ_ω)`` (``ẽ``: filtered errors for ``"filter"``);
+    ``s`` and ``xc`` are arrays or tuples. Scalars in, scalars out, so that a loop over
+    runs vectorises.
     """
-    dxc[2] = e_v
-    dxc[3] = e_w
-    dxc[4] = (e_v - xc[4]) / cc.tau_e
-    dxc[5] = (e_w - xc[5]) / cc.tau_e
+    d4 = (e_v - xc[4]) / cc.tau_e
+    d5 = (e_w - xc[5]) / cc.tau_e
     if cc.voltage_level > 0.0:           # σ = α e + ė; σ̇ = α ė + (v̈_c ≈ 0) − f − b u
         vd, wd, f_v, f_w, b_v, b_w = voltage_level_model(s, pn)
         if cc.rate_filter > 0.0:
-            ed_v = dxc[4]
-            ed_w = dxc[5]
+            ed_v = d4
+            ed_w = d5
         else:
             ed_v = vc_dot - vd
             ed_w = wc_dot - wd
@@ -163,12 +163,8 @@ def smc_velocity(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn, dxc, sig):
         s_w = cc.alpha_w * xc[3] + e_w
         ueq1 = (cc.alpha_v * e_v + vc_dot - f_v) / b_v
         ueq2 = (cc.alpha_w * e_w + wc_dot - f_w) / b_w
-    dxc[0] = (ueq1 - xc[0]) / cc.tau_f
-    dxc[1] = (ueq2 - xc[1]) / cc.tau_f
     u1 = xc[0] + cc.gamma_v / b_v * _switch(s_v, cc.phi_v)
     u2 = xc[1] + cc.gamma_w / b_w * _switch(s_w, cc.phi_w)
-    sig[0] = s_v
-    sig[1] = s_w
     u_r = 0.5 * (u1 + u2)
     u_l = 0.5 * (u1 - u2)
     if cc.voltage_level == 0.0 and pn.actuator == ACTUATOR_DC:
@@ -176,4 +172,15 @@ def smc_velocity(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn, dxc, sig):
         w_r, w_l = wheel_speeds(s[V], s[OMEGA], pn.R, pn.L)
         u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
         u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
-    return u_r, u_l
+    return u_r, u_l, (ueq1 - xc[0]) / cc.tau_f, (ueq2 - xc[1]) / cc.tau_f, e_v, e_w, d4, d5, s_v, s_w
+
+
+@jit_inline
+def smc_velocity(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn, dxc, sig):
+    """:func:`smc_law`, writing the state rates into ``dxc`` (6,) and ``σ`` into ``sig`` (2,)."""
+    r = smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn)
+    for j in range(6):
+        dxc[j] = r[2 + j]
+    sig[0] = r[8]
+    sig[1] = r[9]
+    return r[0], r[1]

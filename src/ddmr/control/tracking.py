@@ -8,11 +8,12 @@ from typing import NamedTuple
 
 
 from .._jit import jit_inline
+from .._vecmath import fmax
 from ..model.plant import OMEGA, THETA, V, X, Y, Plant
 from .backstepping import Backstepping, backstepping
 from .base import VelocityLoop
-from .pid import PIDVelocity, pid_velocity
-from .sliding_mode import SlidingModeVelocity, smc_velocity
+from .pid import PIDVelocity, pid_law
+from .sliding_mode import SlidingModeVelocity, smc_law
 
 LOOP_PID = 0
 LOOP_SMC = 1
@@ -119,7 +120,7 @@ def limit_commands(vc, wc, v_prev, w_prev, cc, pn):
     the wheel-speed limit."""
     vc = _clip(vc, -cc.v_max, cc.v_max)
     wc = _clip(wc, -cc.w_max, cc.w_max)
-    fastest = max(abs(vc + pn.L * wc), abs(vc - pn.L * wc)) / pn.R
+    fastest = fmax(abs(vc + pn.L * wc), abs(vc - pn.L * wc)) / pn.R
     if fastest > cc.wheel_max:
         scale = cc.wheel_max / fastest
         vc *= scale
@@ -130,36 +131,43 @@ def limit_commands(vc, wc, v_prev, w_prev, cc, pn):
 
 
 @jit_inline
-def controller_eval(s, xc, ref, cc, pn, dxc, info):
-    """Evaluate the cascade: returns the raw wheel commands ``(u_R, u_L)``.
-
-    Writes the controller state's rates into ``dxc`` (8,) and :data:`INFO_LABELS` into
-    ``info`` (8,). ``pn`` is the nominal plant's :class:`PlantConsts`.
+def controller_law(s, xc, ref, cc, pn):
+    """The cascade on the measured state ``s`` and controller state ``xc`` (arrays or
+    8-tuples): returns ``(u_R, u_L, ẋc, info)``, the raw wheel commands, the rates of the
+    controller state (an 8-tuple) and :data:`INFO_LABELS` (an 8-tuple). ``pn`` is the
+    nominal plant's :class:`PlantConsts`. Scalars in, scalars out, so that a loop over runs
+    vectorises.
     """
     ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
         s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
     if cc.limits > 0.0:
         vc, wc = limit_commands(vc, wc, xc[6], xc[7], cc, pn)
         # the previous command, advanced exactly to this one by the sampled Euler update
-        dxc[6] = (vc - xc[6]) / cc.period
-        dxc[7] = (wc - xc[7]) / cc.period
+        d6 = (vc - xc[6]) / cc.period
+        d7 = (wc - xc[7]) / cc.period
     else:
-        dxc[6] = 0.0
-        dxc[7] = 0.0
+        d6 = 0.0
+        d7 = 0.0
     e_v = vc - s[V]
     e_w = wc - s[OMEGA]
     if cc.loop == LOOP_PID:
-        u_r, u_l = pid_velocity(e_v, e_w, xc, cc, cc.u_max, dxc)
-        info[5] = math.nan
-        info[6] = math.nan
+        u_r, u_l, d0, d1, d2, d3, d4, d5 = pid_law(e_v, e_w, xc, cc, cc.u_max)
+        s_v = math.nan
+        s_w = math.nan
     else:
-        u_r, u_l = smc_velocity(s, e_v, e_w, vcd, wcd, xc, cc, pn, dxc, info[5:7])
-    info[0] = ex
-    info[1] = ey
-    info[2] = eth
-    info[3] = vc
-    info[4] = wc
-    info[7] = lyap
+        u_r, u_l, d0, d1, d2, d3, d4, d5, s_v, s_w = smc_law(s, e_v, e_w, vcd, wcd, xc, cc, pn)
+    return (u_r, u_l, (d0, d1, d2, d3, d4, d5, d6, d7), (ex, ey, eth, vc, wc, s_v, s_w, lyap))
+
+
+@jit_inline
+def controller_eval(s, xc, ref, cc, pn, dxc, info):
+    """:func:`controller_law`, writing the rates into ``dxc`` (8,) and the info into
+    ``info`` (8,); returns the raw wheel commands ``(u_R, u_L)``."""
+    u_r, u_l, d, inf = controller_law(s, xc, ref, cc, pn)
+    for j in range(N_CTRL_STATE):
+        dxc[j] = d[j]
+    for j in range(8):
+        info[j] = inf[j]
     return u_r, u_l
 
 

@@ -44,8 +44,10 @@ def body_accelerations(v, omega, tau_r, tau_l, c):
 
     ``c`` is a :class:`ddmr.model.plant.PlantConsts` (uses ``m_c_d, M_v, M_w, R, L``).
     """
-    v_dot = (c.m_c_d * omega * omega + (tau_r + tau_l) / c.R) / c.M_v
-    omega_dot = (-c.m_c_d * omega * v + c.L * (tau_r - tau_l) / c.R) / c.M_w
+    # multiplications by reciprocals of constants: the divisions are computed once per step
+    inv_r = 1.0 / c.R
+    v_dot = (c.m_c_d * omega * omega + (tau_r + tau_l) * inv_r) * (1.0 / c.M_v)
+    omega_dot = (-c.m_c_d * omega * v + c.L * (tau_r - tau_l) * inv_r) * (1.0 / c.M_w)
     return v_dot, omega_dot
 
 

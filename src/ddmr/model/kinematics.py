@@ -16,8 +16,8 @@ def wheel_speeds(v, omega, wheel_radius_m, half_track_m):
     >>> wheel_speeds(1.0, 0.0, 0.1, 0.275)
     (10.0, 10.0)
     """
-    return ((v + half_track_m * omega) / wheel_radius_m,
-            (v - half_track_m * omega) / wheel_radius_m)
+    inv_r = 1.0 / wheel_radius_m      # one division, shared by both (and hoisted by LLVM)
+    return (v + half_track_m * omega) * inv_r, (v - half_track_m * omega) * inv_r
 
 
 @jit_inline

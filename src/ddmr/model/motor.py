@@ -12,7 +12,7 @@ def current_rate(u_v, current_a, wheel_speed_rad_s, c):
 
     ``c`` is a :class:`ddmr.model.plant.PlantConsts` (uses ``R_a, L_a, k_emf``).
     """
-    return (u_v - c.R_a * current_a - c.k_emf * wheel_speed_rad_s) / c.L_a
+    return (u_v - c.R_a * current_a - c.k_emf * wheel_speed_rad_s) * (1.0 / c.L_a)
 
 
 @jit_inline

@@ -3,12 +3,15 @@
 Each run has its own plant (with payload phases), nominal model, controller constants,
 initial state and noise seed; they share the reference, the timing and the integrator.
 
-* Sampled mode with RK4 (the usual sweep) runs :data:`LANES` runs together: the
-  controller of each, then one RK4 substep of all their plants at once, which compiles to
-  SIMD code (:func:`ddmr.model.plant.plant_rk4_step` on scalars). The metrics are summed
-  as the runs go, so memory does not grow with the duration.
-* Any other mode or integrator runs each run through :func:`ddmr.sim.engine._run_kernel`,
-  the single-run loop, logging into a per-run buffer reduced to :data:`METRIC_KEYS`.
+* Sampled mode with RK4 (the usual sweep) runs :data:`LANES` runs together, each step of
+  the loop (measurement, controller, metrics; each RK4 substep) once for all of them, in
+  code that compiles to SIMD instructions: the equations are written on scalars
+  (:func:`ddmr.model.plant.plant_rk4_step`, :func:`ddmr.control.tracking.controller_law`)
+  with vectorisable sin/cos (:mod:`ddmr._vecmath`). The metrics are summed as the runs
+  go, so memory does not grow with the duration.
+* Any other mode or integrator, and batches of fewer than :data:`MIN_LANE_RUNS` runs of a
+  velocity loop, go run by run through :func:`ddmr.sim.engine._run_kernel`, the
+  single-run loop, logging into a per-run buffer reduced to :data:`METRIC_KEYS`.
 
 Either way every equation is the single-run engine's own function, so a run of the batch
 equals the same run of :func:`ddmr.simulate` bit for bit (``tests/sim/test_batch.py``).
@@ -23,12 +26,12 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
-from .._jit import jit_inline
-from ..control.tracking import N_CTRL_STATE, ControllerConsts, controller_eval
+from .._jit import jit, jit_inline
+from .._vecmath import fmax
+from ..control.tracking import N_CTRL_STATE, ControllerConsts, controller_law
 from ..model.motor import saturate
-from ..model.plant import (ACTUATOR_DC, I_L, I_R, N_STATE, X, Y, PlantConsts, plant_rk4_step,
-                           wheel_drive_torques)
-from .engine import (_LOG_LABELS, _diverged, _measure, _phase_consts, _run_kernel, draw_noise,
+from ..model.plant import ACTUATOR_DC, N_STATE, PlantConsts, plant_rk4_step, wheel_drive_torques
+from .engine import (_LOG_LABELS, _diverged, _phase_consts, _run_kernel, draw_noise, measured,
                      reference_grid, run_inputs)
 from .integrators import get_integrator
 
@@ -54,68 +57,82 @@ N_ACC = 28      # running sums of one run's metrics, see _metrics_add
 
 
 @jit_inline
-def _metrics_reset(acc):
+def _metrics_reset(acc, base, stride):
     for j in range(N_ACC):
-        acc[j] = 0.0
-    acc[18] = -1.0      # largest position error after AFTER_S [m]
-    acc[19] = -1.0      # last sample outside the capture radius
+        acc[base + j * stride] = 0.0
+    acc[base + 18 * stride] = -1.0      # largest position error after AFTER_S [m]
+    acc[base + 19 * stride] = -1.0      # last sample outside the capture radius
 
 
 @jit_inline
-def _metrics_add(acc, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, i_r, i_l, tau_r, tau_l, u_max):
-    """Add logged sample ``k`` (time ``t`` [s]) to the running sums ``acc`` (N_ACC,):
-    per error, IAE, ISE, ITAE (trapezoid rule), Σe², max|e|; then the capture and late
-    errors, the torques, the supply saturation and the electrical power."""
-    t_prev = acc[27]
-    errors = (e_x, e_y, e_th)
-    for m in range(3):
-        e = errors[m]
-        acc[5 * m + 3] += e * e
-        acc[5 * m + 4] = max(acc[5 * m + 4], abs(e))
-        if k > 0:
-            dt = t - t_prev
-            ep = acc[15 + m]
-            acc[5 * m] += 0.5 * dt * (abs(e) + abs(ep))
-            acc[5 * m + 1] += 0.5 * dt * (e * e + ep * ep)
-            acc[5 * m + 2] += 0.5 * dt * (t * abs(e) + t_prev * abs(ep))
-        acc[15 + m] = e
-    if t >= AFTER_S - 1e-9 and pos_err > acc[18]:
-        acc[18] = pos_err
-    if pos_err >= CAPTURE_M:
-        acc[19] = k
-    acc[20] = max(acc[20], abs(tau_r))
-    acc[21] = max(acc[21], abs(tau_l))
-    acc[22] += tau_r * tau_r
-    acc[23] += tau_l * tau_l
-    if max(abs(u_r), abs(u_l)) >= u_max * (1.0 - 1e-9):
-        acc[26] += 1.0
+def _error_add(acc, base, stride, m, k, e, t, t_prev):
+    a = base + 5 * m * stride
+    ep = acc[base + (15 + m) * stride]
+    acc[a + 3 * stride] += e * e
+    acc[a + 4 * stride] = fmax(acc[a + 4 * stride], abs(e))
+    if k > 0:
+        dt = t - t_prev
+        acc[a] += 0.5 * dt * (abs(e) + abs(ep))
+        acc[a + stride] += 0.5 * dt * (e * e + ep * ep)
+        acc[a + 2 * stride] += 0.5 * dt * (t * abs(e) + t_prev * abs(ep))
+    acc[base + (15 + m) * stride] = e
+
+
+@jit_inline
+def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, i_r, i_l, tau_r, tau_l, u_max):
+    """Add logged sample ``k`` (time ``t`` [s]) to a run's running sums, the N_ACC values
+    ``acc[base + j * stride]``: per error, IAE, ISE, ITAE (trapezoid rule), Σe², max|e|;
+    then the late and capture errors, the torques, the supply saturation and the power.
+    Branch-free where it matters, so that a loop over runs vectorises."""
+    t_prev = acc[base + 27 * stride]
+    _error_add(acc, base, stride, 0, k, e_x, t, t_prev)
+    _error_add(acc, base, stride, 1, k, e_y, t, t_prev)
+    _error_add(acc, base, stride, 2, k, e_th, t, t_prev)
+    late = acc[base + 18 * stride]
+    acc[base + 18 * stride] = pos_err if (t >= AFTER_S - 1e-9 and pos_err > late) else late
+    last_out = acc[base + 19 * stride]
+    acc[base + 19 * stride] = float(k) if pos_err >= CAPTURE_M else last_out
+    acc[base + 20 * stride] = fmax(acc[base + 20 * stride], abs(tau_r))
+    acc[base + 21 * stride] = fmax(acc[base + 21 * stride], abs(tau_l))
+    acc[base + 22 * stride] += tau_r * tau_r
+    acc[base + 23 * stride] += tau_l * tau_l
+    acc[base + 26 * stride] += 1.0 if fmax(abs(u_r), abs(u_l)) >= u_max * (1.0 - 1e-9) else 0.0
     power = u_r * i_r + u_l * i_l
     if k > 0:
-        acc[24] += 0.5 * (t - t_prev) * (power + acc[25])
-    acc[25] = power
-    acc[27] = t
+        acc[base + 24 * stride] += 0.5 * (t - t_prev) * (power + acc[base + 25 * stride])
+    acc[base + 25 * stride] = power
+    acc[base + 27 * stride] = t
 
 
 @jit_inline
-def _metrics_finish(acc, n, period, dc, out):
+def _metrics_finish(acc, base, stride, n, period, dc, out):
     """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none."""
     for m in range(3):
         for j in range(3):
-            out[5 * m + j] = acc[5 * m + j]
-        out[5 * m + 3] = math.sqrt(acc[5 * m + 3] / n)
-        out[5 * m + 4] = acc[5 * m + 4]
-    out[15] = acc[18] if acc[18] >= 0.0 else math.nan
-    last_out = int(acc[19])
+            out[5 * m + j] = acc[base + (5 * m + j) * stride]
+        out[5 * m + 3] = math.sqrt(acc[base + (5 * m + 3) * stride] / n)
+        out[5 * m + 4] = acc[base + (5 * m + 4) * stride]
+    late = acc[base + 18 * stride]
+    out[15] = late if late >= 0.0 else math.nan
+    last_out = int(acc[base + 19 * stride])
     out[16] = math.nan if last_out == n - 1 else (last_out + 1) * period
-    out[17] = acc[20]
-    out[18] = math.sqrt(acc[22] / n)
-    out[19] = acc[21]
-    out[20] = math.sqrt(acc[23] / n)
-    out[21] = acc[24] if dc else math.nan
-    out[22] = acc[26] / n
+    out[17] = acc[base + 20 * stride]
+    out[18] = math.sqrt(acc[base + 22 * stride] / n)
+    out[19] = acc[base + 21 * stride]
+    out[20] = math.sqrt(acc[base + 23 * stride] / n)
+    out[21] = acc[base + 24 * stride] if dc else math.nan
+    out[22] = acc[base + 26 * stride] / n
     for j in range(out.shape[0]):
         if not math.isfinite(out[j]):
             out[j] = math.nan
+
+
+@jit_inline
+def position_error(x_r, y_r, x, y):
+    """``|(x_r − x, y_r − y)|`` [m] (``sqrt``, not ``hypot``: it vectorises)."""
+    dx = x_r - x
+    dy = y_r - y
+    return math.sqrt(dx * dx + dy * dy)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -123,12 +140,12 @@ def log_metrics(log, n, period, dc, u_max, out):
     """:data:`METRIC_KEYS` of a completed log's ``n`` rows, as
     :func:`ddmr.analysis.metrics.run_metrics` computes them (trapezoid rule)."""
     acc = np.empty(N_ACC)
-    _metrics_reset(acc)
+    _metrics_reset(acc, 0, 1)
     for k in range(n):
         r = log[k]
-        _metrics_add(acc, k, r[0], r[13], r[14], r[15], math.hypot(r[1] - r[6], r[2] - r[7]),
+        _metrics_add(acc, 0, 1, k, r[0], r[13], r[14], r[15], position_error(r[1], r[2], r[6], r[7]),
                      r[21], r[22], r[11], r[12], r[23], r[24], u_max)
-    _metrics_finish(acc, n, period, dc, out)
+    _metrics_finish(acc, 0, 1, n, period, dc, out)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -152,129 +169,210 @@ def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b
         for j in range(traces.shape[1]):
             k = j * trace_every
             if k < abs(rows) - (0 if rows > 0 else 1):
-                traces[i, j] = math.hypot(log[k, 1] - log[k, 6], log[k, 2] - log[k, 7])
+                traces[i, j] = position_error(log[k, 1], log[k, 2], log[k, 6], log[k, 7])
 
 
-# The SIMD path: LANES runs advance together; their plant states, held commands and plant
-# constants live in one flat array ``w`` as ``w[row * LANES + lane]`` (one buffer with
-# constant offsets, so that LLVM proves the rows apart and vectorises the loop over lanes).
+# The SIMD path. A group of LANES runs keeps everything per run in one flat array ``w`` as
+# ``w[row * LANES + lane]``: one buffer with constant offsets, so that LLVM proves the rows
+# apart and vectorises each loop over the lanes. The rows:
 LANES = 16
-_W_U = N_STATE            # rows of the held command (u_R, u_L)
-_W_C = N_STATE + 2        # rows of the 12 PlantConsts fields
-_W_ROWS = N_STATE + 2 + 12
+MIN_LANE_RUNS = 4     # below this, one run at a time is cheaper than a group of LANES lanes
+_S = 0                # plant state (8)
+_U = 8                # held command u_R, u_L (2)
+_PC = 10              # plant constants of the current payload phase (12)
+_XC = 22              # controller state (8)
+_PN = 30              # the controller's nominal plant constants (12)
+_CC = 42              # controller constants (31; the loop kind is passed, not read)
+_NZ = 73              # this sample's measurement noise (5)
+_CNT = 78             # previous encoder counts (2)
+_PE = 83              # position error of this sample
+_UMAX = 84            # supply (or torque) limit of the run, for the saturation metric
+_LIVE = 85            # 1 while the run has not diverged
+_BAD = 86             # 1 where the state just left its bounds
+_CMD = 87             # this sample's raw command, before the delay queue (2)
+_ACC = 89             # running metric sums (N_ACC)
+_W_ROWS = _ACC + N_ACC
+
+
+@jit_inline
+def _lane(w, row, l):
+    return w[row * LANES + l]
+
+
+@jit_inline
+def _lane_state(w, row, l):
+    b = row * LANES + l
+    return (w[b], w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES],
+            w[b + 4 * LANES], w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES])
+
+
+@jit_inline
+def _lane_plant(w, row, l, actuator):
+    b = row * LANES + l
+    return PlantConsts(actuator, w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES], w[b + 4 * LANES],
+                       w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES], w[b + 8 * LANES],
+                       w[b + 9 * LANES], w[b + 10 * LANES], w[b + 11 * LANES])
+
+
+@jit_inline
+def _lane_controller(w, row, l, loop):
+    b = row * LANES + l
+    return ControllerConsts(
+        loop, w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES], w[b + 4 * LANES], w[b + 5 * LANES],
+        w[b + 6 * LANES], w[b + 7 * LANES], w[b + 8 * LANES], w[b + 9 * LANES], w[b + 10 * LANES],
+        w[b + 11 * LANES], w[b + 12 * LANES], w[b + 13 * LANES], w[b + 14 * LANES], w[b + 15 * LANES],
+        w[b + 16 * LANES], w[b + 17 * LANES], w[b + 18 * LANES], w[b + 19 * LANES], w[b + 20 * LANES],
+        w[b + 21 * LANES], w[b + 22 * LANES], w[b + 23 * LANES], w[b + 24 * LANES], w[b + 25 * LANES],
+        w[b + 26 * LANES], w[b + 27 * LANES], w[b + 28 * LANES], w[b + 29 * LANES], w[b + 30 * LANES])
+
+
+@jit_inline
+def _set_rows(w, row, l, values):
+    for j in range(values.shape[0]):
+        w[(row + j) * LANES + l] = values[j]
+
+
+@jit_inline
+def _lanes_sample(w, k, ref, cpr, period, delay, actuator, loop):
+    """Every lane at sample ``k``: measurement, controller (the command into ``_CMD``, and
+    into ``_U`` at once without delay; zero for a lane that diverged), then the sample into
+    the running metric sums, with the held command of ``_U``."""
+    t = k * period
+    for l in range(LANES):
+        s = _lane_state(w, _S, l)
+        pn = _lane_plant(w, _PN, l, actuator)
+        noise = (_lane(w, _NZ, l), _lane(w, _NZ + 1, l), _lane(w, _NZ + 2, l),
+                 _lane(w, _NZ + 3, l), _lane(w, _NZ + 4, l))
+        m = measured(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l), period, pn)
+        xc = _lane_state(w, _XC, l)
+        u_r, u_l, d, info = controller_law((m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]), xc,
+                                           ref, _lane_controller(w, _CC, l, loop), pn)
+        w[_CNT * LANES + l] = m[8]
+        w[(_CNT + 1) * LANES + l] = m[9]
+        for j in range(N_CTRL_STATE):
+            w[(_XC + j) * LANES + l] = xc[j] + period * d[j]
+        live = _lane(w, _LIVE, l)
+        w[_CMD * LANES + l] = live * u_r
+        w[(_CMD + 1) * LANES + l] = live * u_l
+        if delay == 0:
+            w[_U * LANES + l] = live * u_r
+            w[(_U + 1) * LANES + l] = live * u_l
+        pc = _lane_plant(w, _PC, l, actuator)
+        h_r = _lane(w, _U, l)
+        h_l = _lane(w, _U + 1, l)
+        tau_r, tau_l = wheel_drive_torques(s[5], s[6], h_r, h_l, pc)
+        pe = position_error(ref[0], ref[1], s[0], s[1])
+        w[_PE * LANES + l] = pe
+        _metrics_add(w, _ACC * LANES + l, LANES, k, t, info[0], info[1], info[2], pe,
+                     saturate(h_r, pc.u_max), saturate(h_l, pc.u_max), s[5], s[6], tau_r, tau_l,
+                     _lane(w, _UMAX, l))
 
 
 @jit_inline
 def _lanes_rk4(w, actuator, h):
-    """One :func:`ddmr.model.plant.plant_rk4_step` of every lane of ``w``."""
+    """One :func:`ddmr.model.plant.plant_rk4_step` of every lane, then the divergence flags."""
     for l in range(LANES):
-        c = PlantConsts(actuator, w[(_W_C + 1) * LANES + l], w[(_W_C + 2) * LANES + l],
-                        w[(_W_C + 3) * LANES + l], w[(_W_C + 4) * LANES + l], w[(_W_C + 5) * LANES + l],
-                        w[(_W_C + 6) * LANES + l], w[(_W_C + 7) * LANES + l], w[(_W_C + 8) * LANES + l],
-                        w[(_W_C + 9) * LANES + l], w[(_W_C + 10) * LANES + l], w[(_W_C + 11) * LANES + l])
-        s = (w[l], w[LANES + l], w[2 * LANES + l], w[3 * LANES + l],
-             w[4 * LANES + l], w[5 * LANES + l], w[6 * LANES + l], w[7 * LANES + l])
-        r = plant_rk4_step(s, w[_W_U * LANES + l], w[(_W_U + 1) * LANES + l], c, h)
+        r = plant_rk4_step(_lane_state(w, _S, l), _lane(w, _U, l), _lane(w, _U + 1, l),
+                           _lane_plant(w, _PC, l, actuator), h)
         for j in range(N_STATE):
-            w[j * LANES + l] = r[j]
+            w[(_S + j) * LANES + l] = r[j]
 
 
 @jit_inline
-def _set_lane_consts(w, l, row):
-    for j in range(12):
-        w[(_W_C + j) * LANES + l] = row[j]
+def _lanes_check(w):
+    for l in range(LANES):
+        bad = _diverged(_lane_state(w, _S, l)) or not math.isfinite(_lane(w, _XC, l))
+        w[_BAD * LANES + l] = 1.0 if bad else 0.0
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, phases, phase_steps, pn_rows, cc_rows,
-                  noise_std, noise_seed, cpr, delay, u_max, out, ok, trace_every, traces):
-    """Sampled mode, RK4: groups of LANES runs, the controller run by run (the very code of
-    :func:`ddmr.sim.engine._run_kernel`), the plant substeps in SIMD over the group, the
-    metrics summed as the run goes (no log)."""
-    n = z0.shape[0]
+@jit
+def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps,
+                 pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max, out, ok, trace_every, traces):
+    """Runs ``lo .. lo + nl − 1`` (``nl <= LANES``) together; see :func:`_lanes_kernel`."""
     h = period / substeps
     n_phase = phase_steps.shape[1]
-    dc = actuator == ACTUATOR_DC
-    for g in numba.prange((n + LANES - 1) // LANES):
-        lo = g * LANES
-        nl = min(LANES, n - lo)
-        w = np.zeros(_W_ROWS * LANES)
-        xc = np.empty((LANES, N_CTRL_STATE))
-        phase = np.zeros(LANES, dtype=np.int64)
-        live = np.zeros(LANES, dtype=np.bool_)
-        acc = np.empty((LANES, N_ACC))
-        counts = np.zeros((LANES, 2))
-        queue = np.zeros((LANES, delay + 1, 2))
-        noisy = False
-        for l in range(nl):
-            noisy = noisy or noise_std[lo + l].sum() > 0.0
-        noise = np.zeros((LANES, n_steps + 1 if noisy else 1, 5))
-        for l in range(LANES):
-            i = lo + min(l, nl - 1)          # spare lanes copy a real run's constants, at rest
-            _set_lane_consts(w, l, phases[i, 0])
-            if l < nl:
-                live[l] = True
-                for j in range(N_STATE):
-                    w[j * LANES + l] = z0[i, j]
-                xc[l] = z0[i, N_STATE:]
-                _metrics_reset(acc[l])
-                if noise_std[i].sum() > 0.0:
-                    draw_noise(noise_std[i], noise_seed[i], noise[l])
-        s = np.empty(N_STATE)
-        meas = np.empty(N_STATE)
-        dxc = np.empty(N_CTRL_STATE)
-        info = np.empty(8)
-        for k in range(n_steps + 1):
-            r = ref[k]
+    w = np.zeros(_W_ROWS * LANES)
+    phase = np.zeros(LANES, dtype=np.int64)
+    queue = np.zeros((LANES, delay + 1, 2))
+    noisy = False
+    for l in range(nl):
+        noisy = noisy or noise_std[lo + l].sum() > 0.0
+    noise = np.zeros((nl, n_steps + 1 if noisy else 1, 5))
+    for l in range(LANES):
+        i = lo + min(l, nl - 1)          # spare lanes copy a real run's constants and idle at rest
+        _set_rows(w, _PC, l, phases[i, 0])
+        _set_rows(w, _PN, l, pn_rows[i])
+        _set_rows(w, _CC, l, cc_rows[i])
+        w[_UMAX * LANES + l] = u_max[i]
+        _metrics_reset(w, _ACC * LANES + l, LANES)
+        if l < nl:
+            w[_LIVE * LANES + l] = 1.0
+            _set_rows(w, _S, l, z0[i, :N_STATE])
+            _set_rows(w, _XC, l, z0[i, N_STATE:])
+            if noise_std[i].sum() > 0.0:
+                draw_noise(noise_std[i], noise_seed[i], noise[l])
+    next_phase = 0                        # the next control step at which some lane's plant changes
+    for k in range(n_steps + 1):
+        if k >= next_phase:
+            next_phase = n_steps + 2
             for l in range(nl):
-                if not live[l]:
-                    continue
                 i = lo + l
                 while phase[l] + 1 < n_phase and k >= phase_steps[i, phase[l] + 1]:
                     phase[l] += 1
-                    _set_lane_consts(w, l, phases[i, phase[l]])
-                pc = _phase_consts(phases[i, phase[l]])
-                pn = _phase_consts(pn_rows[i])
-                for j in range(N_STATE):
-                    s[j] = w[j * LANES + l]
-                _measure(s, k, noise[l, k if noisy else 0], cpr, counts[l], period, pn, meas)
-                u_r, u_l = controller_eval(meas, xc[l], r, _cc_from_row(cc_rows[i]), pn, dxc, info)
-                queue[l, k % (delay + 1), 0] = u_r
-                queue[l, k % (delay + 1), 1] = u_l
-                if k >= delay:
-                    u_r = queue[l, (k - delay) % (delay + 1), 0]
-                    u_l = queue[l, (k - delay) % (delay + 1), 1]
-                else:
-                    u_r = 0.0
-                    u_l = 0.0
-                tau_r, tau_l = wheel_drive_torques(s[I_R], s[I_L], u_r, u_l, pc)
-                pos_err = math.hypot(r[0] - s[X], r[1] - s[Y])
-                _metrics_add(acc[l], k, k * period, info[0], info[1], info[2], pos_err,
-                             saturate(u_r, pc.u_max), saturate(u_l, pc.u_max), s[I_R], s[I_L],
-                             tau_r, tau_l, u_max[i])
-                if k % trace_every == 0 and k // trace_every < traces.shape[1]:
-                    traces[i, k // trace_every] = pos_err
-                for m in range(N_CTRL_STATE):
-                    xc[l, m] += period * dxc[m]
-                w[_W_U * LANES + l] = u_r
-                w[(_W_U + 1) * LANES + l] = u_l
-            if k == n_steps:
-                break
-            for _ in range(substeps):
-                _lanes_rk4(w, actuator, h)
+                    _set_rows(w, _PC, l, phases[i, phase[l]])
+                if phase[l] + 1 < n_phase:
+                    next_phase = min(next_phase, phase_steps[i, phase[l] + 1])
+        if noisy:
             for l in range(nl):
-                if not live[l]:
-                    continue
-                for j in range(N_STATE):
-                    s[j] = w[j * LANES + l]
-                if _diverged(s) or not math.isfinite(xc[l, 0]):
-                    live[l] = False             # no metrics; the lane idles at rest
-                    for j in range(N_STATE + 2):
-                        w[j * LANES + l] = 0.0
+                _set_rows(w, _NZ, l, noise[l, k])
+        if delay > 0:        # the held command was computed `delay` samples ago (as _run_kernel's queue)
+            slot_out = (k - delay) % (delay + 1)
+            for l in range(LANES):
+                w[_U * LANES + l] = queue[l, slot_out, 0] if k >= delay else 0.0
+                w[(_U + 1) * LANES + l] = queue[l, slot_out, 1] if k >= delay else 0.0
+        r = ref[k]
+        _lanes_sample(w, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, loop)
+        if delay > 0:
+            slot_in = k % (delay + 1)
+            for l in range(LANES):
+                queue[l, slot_in, 0] = w[_CMD * LANES + l]
+                queue[l, slot_in, 1] = w[(_CMD + 1) * LANES + l]
+        if k % trace_every == 0 and k // trace_every < traces.shape[1]:
+            for l in range(nl):
+                if w[_LIVE * LANES + l] > 0.0:
+                    traces[lo + l, k // trace_every] = w[_PE * LANES + l]
+        if k == n_steps:
+            break
+        for _ in range(substeps):
+            _lanes_rk4(w, actuator, h)
+        _lanes_check(w)
         for l in range(nl):
-            ok[lo + l] = live[l]
-            if live[l]:
-                _metrics_finish(acc[l], n_steps + 1, period, dc, out[lo + l])
+            if w[_LIVE * LANES + l] > 0.0 and w[_BAD * LANES + l] > 0.0:
+                w[_LIVE * LANES + l] = 0.0      # no metrics; the lane idles at rest from now on
+                for j in range(N_STATE):
+                    w[(_S + j) * LANES + l] = 0.0
+                    w[(_XC + j) * LANES + l] = 0.0
+                w[_U * LANES + l] = 0.0
+                w[(_U + 1) * LANES + l] = 0.0
+                queue[l] = 0.0
+    for l in range(nl):
+        ok[lo + l] = w[_LIVE * LANES + l] > 0.0
+        if ok[lo + l]:
+            _metrics_finish(w, _ACC * LANES + l, LANES, n_steps + 1, period, actuator == ACTUATOR_DC,
+                            out[lo + l])
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps, pn_rows,
+                  cc_rows, noise_std, noise_seed, cpr, delay, u_max, out, ok, trace_every, traces):
+    """Sampled mode, RK4, one velocity loop: groups of LANES runs in parallel over the cores.
+    Each step of a group (measurement and controller, metrics, RK4 substeps) is one loop
+    over its lanes that compiles to SIMD code; the functions are the single-run engine's."""
+    n = z0.shape[0]
+    for g in numba.prange((n + LANES - 1) // LANES):
+        _lanes_group(g * LANES, min(LANES, n - g * LANES), z0, ref, n_steps, substeps, period, actuator,
+                     loop, phases, phase_steps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max,
+                     out, ok, trace_every, traces)
 
 
 _SHARED_TIMING = ("duration_s", "control_period_s", "substeps", "mode", "integrator")
@@ -341,15 +439,27 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     traces = np.full((n, n_steps // trace_every + 1 if trace_every else 0), np.nan)
     d0 = first.disturbances
     cpr, delay = int(d0.encoder_counts_per_rev or 0), min(int(d0.delay_samples), n_steps + 1)
+    every = max(trace_every, 1)
+    per_run = np.ones(n, dtype=np.bool_)
     if kw["mode"] == "sampled" and kw["integrator"] == "rk4":
-        _lanes_kernel(z0, ref, n_steps, substeps, period, int(phases[0, 0, 0]), phases, phase_steps,
-                      pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max, out, ok,
-                      max(trace_every, 1), traces)
-    else:
-        _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
-                      tab.a, tab.b, tab.c, kw["integrator"] == "rk4", phases, phase_steps, pn_rows,
-                      cc_rows, noise_std, noise_seed, cpr, delay, first.plant.is_dc, u_max, out, ok,
-                      max(trace_every, 1), traces)
+        for loop in np.unique(cc_rows[:, 0]):         # one velocity loop per kernel call
+            idx = np.flatnonzero(cc_rows[:, 0] == loop)
+            if idx.size < MIN_LANE_RUNS:
+                continue                              # fewer runs than pay for a group's lanes
+            per_run[idx] = False
+            o, f, tr = out[idx], ok[idx], traces[idx]
+            _lanes_kernel(z0[idx], ref, n_steps, substeps, period, int(phases[0, 0, 0]), int(loop),
+                          phases[idx], phase_steps[idx], pn_rows[idx], cc_rows[idx], noise_std[idx],
+                          noise_seed[idx], cpr, delay, u_max[idx], o, f, every, tr)
+            out[idx], ok[idx], traces[idx] = o, f, tr
+    if per_run.any():
+        idx = np.flatnonzero(per_run)
+        o, f, tr = out[idx], ok[idx], traces[idx]
+        _batch_kernel(z0[idx], ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
+                      tab.a, tab.b, tab.c, kw["integrator"] == "rk4", phases[idx], phase_steps[idx],
+                      pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay,
+                      first.plant.is_dc, u_max[idx], o, f, every, tr)
+        out[idx], ok[idx], traces[idx] = o, f, tr
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}
     result["ok"] = ok
     if trace_every:

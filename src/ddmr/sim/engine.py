@@ -49,12 +49,14 @@ SIGNAL_UNITS = {
 
 @jit_inline
 def _diverged(s):
+    """Whether the kernel state ``s`` (array or 8-tuple) is non-finite or out of bounds.
+    Branch-free (``0 · x`` is 0 for every finite ``x``, NaN otherwise), so it vectorises."""
+    probe = 0.0
     for j in range(N_STATE):
-        if not math.isfinite(s[j]):
-            return True
-    return (abs(s[V]) > V_MAX_M_S or abs(s[OMEGA]) > OMEGA_MAX_RAD_S
-            or abs(s[I_R]) > CURRENT_MAX_A or abs(s[I_L]) > CURRENT_MAX_A
-            or abs(s[THETA]) > SINCOS_MAX_ABS)
+        probe += 0.0 * s[j]
+    return not (probe == 0.0 and abs(s[V]) <= V_MAX_M_S and abs(s[OMEGA]) <= OMEGA_MAX_RAD_S
+                and abs(s[I_R]) <= CURRENT_MAX_A and abs(s[I_L]) <= CURRENT_MAX_A
+                and abs(s[THETA]) <= SINCOS_MAX_ABS)
 
 
 @jit_inline
@@ -109,25 +111,35 @@ def _phase_consts(row):
 
 
 @jit_inline
-def _measure(s, k, noise, cpr, counts, period, pn, out):
-    """What the controller sees at sample ``k``: the state, with the noise row ``noise`` (5,)
-    and encoder velocities. ``counts`` (2,) holds the previous encoder counts and is updated.
-    """
-    for j in range(N_STATE):
-        out[j] = s[j]
-    for j in range(5):
-        out[j] += noise[j]
+def measured(s, k, noise, cpr, count_r, count_l, period, pn):
+    """What the controller sees at sample ``k`` of the state ``s`` (array or 8-tuple): the
+    state plus the noise row ``noise`` (5 values), with encoder velocities when ``cpr > 0``
+    (``count_r, count_l``: the previous sample's counts). Returns the 8 measured values and
+    this sample's two counts."""
+    m_v = s[V] + noise[3]
+    m_w = s[OMEGA] + noise[4]
+    c_r = count_r
+    c_l = count_l
     if cpr > 0:
         step = 2.0 * math.pi / cpr
         c_r = math.floor((s[ODO] + pn.L * s[THETA]) / pn.R / step)
         c_l = math.floor((s[ODO] - pn.L * s[THETA]) / pn.R / step)
         if k > 0:
-            w_r = (c_r - counts[0]) * step / period
-            w_l = (c_l - counts[1]) * step / period
-            out[V] = 0.5 * pn.R * (w_r + w_l) + noise[3]
-            out[OMEGA] = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[4]
-        counts[0] = c_r
-        counts[1] = c_l
+            w_r = (c_r - count_r) * step / period
+            w_l = (c_l - count_l) * step / period
+            m_v = 0.5 * pn.R * (w_r + w_l) + noise[3]
+            m_w = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[4]
+    return (s[0] + noise[0], s[1] + noise[1], s[2] + noise[2], m_v, m_w, s[5], s[6], s[7], c_r, c_l)
+
+
+@jit_inline
+def _measure(s, k, noise, cpr, counts, period, pn, out):
+    """:func:`measured` into ``out`` (8,); ``counts`` (2,) is updated."""
+    m = measured(s, k, noise, cpr, counts[0], counts[1], period, pn)
+    for j in range(N_STATE):
+        out[j] = m[j]
+    counts[0] = m[8]
+    counts[1] = m[9]
 
 
 @jit
@@ -196,6 +208,7 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
                     plant_step(s, u, pc, h, a, b, stages, tmp)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
             row = log[k + 1]          # the state that broke the bounds, for the report
+            row[:] = math.nan
             row[0] = (k + 1) * period
             row[6:13] = z[:7]
             return -(k + 2)
@@ -308,7 +321,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     run = run_inputs(plant, nominal, controller, dist, payloads, initial_state, ref[0],
                      float(control_period_s))
     z = run.z0.copy()
-    log = np.full((n_steps + 1, len(_LOG_LABELS)), np.nan)
+    log = np.empty((n_steps + 1, len(_LOG_LABELS)))
     noise = np.zeros((n_steps + 1, 5))
     if run.noise_std.sum() > 0.0:
         draw_noise(run.noise_std, run.noise_seed, noise)
@@ -319,7 +332,8 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED
     log = log[:abs(rows)]
-    signals = {name: log[:, j].copy() for j, name in enumerate(_LOG_LABELS)}
+    columns = np.ascontiguousarray(log.T)          # one signal per row, contiguous
+    signals = dict(zip(_LOG_LABELS, columns))
     if not plant.is_dc:
         del signals["i_R"], signals["i_L"]
     _derived_signals(signals, plant, run.plants, run.phase_steps)
@@ -392,7 +406,8 @@ def _payload_phases(plant: Plant, payloads, period: float):
 def _derived_signals(sig, plant, plants, phase_steps):
     sig["ex_world"] = sig["x_r"] - sig["x"]
     sig["ey_world"] = sig["y_r"] - sig["y"]
-    sig["position_error"] = np.hypot(sig["ex_world"], sig["ey_world"])
+    # sqrt, not hypot: the very operations of the batch engine's (vectorised) metrics
+    sig["position_error"] = np.sqrt(sig["ex_world"] * sig["ex_world"] + sig["ey_world"] * sig["ey_world"])
     if plant.is_dc:
         sig["power"] = sig["u_R"] * sig["i_R"] + sig["u_L"] * sig["i_L"]
     mass = np.empty(sig["t"].shape)
