@@ -1,4 +1,4 @@
-"""Command line: ``ddmr init | validate | run | sweep | schema | reproduce | plant``.
+"""Command line: ``ddmr init | validate | run | sweep | schema | reproduce | report | animate | plant``.
 
 User errors print one line, ``ddmr: error: ...``, to stderr and exit with status 2; no
 traceback, and no output file is left behind (outputs are written to a temporary
@@ -148,7 +148,7 @@ def _cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("ddmr-runs") / slug
     if out.exists() and not out.is_dir():
         raise UserError(f"--out exists and is not a directory: {out}")
-    _, metrics, meta = run_scenario(scenario, out)
+    _, metrics, meta = run_scenario(scenario, out, formats=_formats(args.format))
     print(summary_table(metrics, meta))
     print(f"\nwrote {out}/")
     if meta["status"] != "ok":
@@ -213,16 +213,50 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _formats(text: str) -> tuple[str, ...]:
+    """``--format png``, ``--format pdf`` or ``--format png,pdf``."""
+    from .analysis.plots import FIGURE_FORMATS
+    formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        raise UserError(f"--format must be png, pdf or png,pdf, got {text!r}")
+    return formats
+
+
 def _cmd_reproduce(args) -> int:
     from .analysis.reproduce import reproduce
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out exists and is not a directory: {out}")
+    formats = _formats(args.format)
     start = time.perf_counter()
-    _, table = reproduce(out, gains=args.gains)
+    _, table = reproduce(out, gains=args.gains, formats=formats)
     print(table)
-    print(f"\nwrote {out}/ (metrics.json, metrics.csv, reproduction.md, figures/) "
+    print(f"\nwrote {out}/ (report.html, metrics.json, metrics.csv, reproduction.md, figures/, runs/) "
           f"in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _load_results(dirs):
+    from .analysis.results import ResultsError, load_results
+    try:
+        return load_results(dirs)
+    except ResultsError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _cmd_report(args) -> int:
+    from .analysis.report import write_report
+    out = Path(args.out)
+    if out.is_dir():
+        raise UserError(f"--out is a directory: {out}")
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise UserError(f"--out must end in .html, got {str(out)!r}")
+    results = _load_results(args.dirs)
+    start = time.perf_counter()
+    write_report(results, out, title=args.title)
+    print(f"wrote {out} ({len(results.runs)} runs, {out.stat().st_size / 1e6:.1f} MB, "
+          f"{time.perf_counter() - start:.1f} s); open it in a browser, no network needed")
     return 0
 
 
@@ -248,7 +282,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory (default ./ddmr-reproduction)")
     r.add_argument("--gains", choices=("paper", "tuned"), default="paper",
                    help="paper: Table A2 (default); tuned: retuned for a 1 kHz sampled loop")
+    r.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
+                   help="file format(s) of the figures (default png)")
     r.set_defaults(func=_cmd_reproduce)
+    rp = sub.add_parser("report", help="one self-contained HTML page comparing runs",
+                        description="Compare results directories (of `ddmr run`, or a `ddmr reproduce` "
+                                    "directory) in one HTML file that opens without network: scenarios, "
+                                    "metrics with the best value marked, interactive plots, the paper's claims.")
+    rp.add_argument("dirs", nargs="+", metavar="RESULTS_DIR")
+    rp.add_argument("--out", default="report.html", metavar="FILE.html", help="default ./report.html")
+    rp.add_argument("--title", help="the page title (default: what is compared)")
+    rp.set_defaults(func=_cmd_report)
     i = sub.add_parser("init", help="write a commented example scenario (the paper's nominal run)")
     i.add_argument("path", nargs="?", default="scenario.toml", metavar="PATH",
                    help="where to write it (default scenario.toml)")
@@ -262,6 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--out", metavar="DIR", help="results directory (default ./ddmr-runs/NAME)")
     u.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key, e.g. --set controller.pid.kp=50 (TOML value; repeatable)")
+    u.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
+                   help="file format(s) of the figures (default png)")
     u.set_defaults(func=_cmd_run)
     w = sub.add_parser("sweep", help="run a sweep of scenarios (distributions over keys), resumable",
                        description="Run every draw of a sweep file with each controller through the "

@@ -28,9 +28,24 @@ _TIME_FIGS = [
     ("right_torque", "tau_R", r"$\tau_R$ [N m]", "right wheel torque"),
 ]
 _REF_OF = {"omega": "omega_r", "v": "v_r"}
+FIGURE_FORMATS = ("png", "pdf")
 
 
-def _finish(fig, ax, path: Path, payload_s: float | None, note: str | None) -> Path:
+def save_figure(fig, path: Path, formats=("png",), dpi: int = 120) -> list[Path]:
+    """Save ``fig`` as ``path`` with each suffix in ``formats`` (``"png"``, ``"pdf"``), close it,
+    and return the paths written. PDFs carry no creation date, so they are reproducible."""
+    out = []
+    for fmt in formats:
+        if fmt not in FIGURE_FORMATS:
+            raise ValueError(f"`formats` must be among {FIGURE_FORMATS}, got {fmt!r}.")
+        target = Path(path).with_suffix(f".{fmt}")
+        fig.savefig(target, dpi=dpi, metadata={"CreationDate": None} if fmt == "pdf" else None)
+        out.append(target)
+    plt.close(fig)
+    return out
+
+
+def _finish(fig, ax, path: Path, payload_s: float | None, note: str | None, formats=("png",)) -> list[Path]:
     if payload_s is not None:
         ax.axvline(payload_s, color="tab:green", ls=":", lw=1.5, label=f"payload lands ({payload_s:g} s)")
     ax.grid(True, alpha=0.3)
@@ -38,13 +53,11 @@ def _finish(fig, ax, path: Path, payload_s: float | None, note: str | None) -> P
     if note:
         fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom")
     fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, formats)
 
 
 def plot_paths(runs: Mapping[str, SimResult], path: Path, title: str, *, note: str | None = None,
-               reference_only: bool = False) -> Path:
+               reference_only: bool = False, formats=("png",)) -> list[Path]:
     """Reference path and the driven paths in the x-y plane."""
     fig, ax = plt.subplots(figsize=(9.0, 3.6))
     first = next(iter(runs.values()))
@@ -63,11 +76,11 @@ def plot_paths(runs: Mapping[str, SimResult], path: Path, title: str, *, note: s
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     ax.set_aspect("equal", adjustable="datalim")
-    return _finish(fig, ax, path, None, note)
+    return _finish(fig, ax, path, None, note, formats)
 
 
 def plot_signal(runs: Mapping[str, SimResult], signal: str, ylabel: str, path: Path, title: str,
-                *, note: str | None = None, reference: str | None = None) -> Path:
+                *, note: str | None = None, reference: str | None = None, formats=("png",)) -> list[Path]:
     """One signal against time for each run (PID and SMC overlaid)."""
     fig, ax = plt.subplots(figsize=(7.5, 3.6))
     first = next(iter(runs.values()))
@@ -79,10 +92,11 @@ def plot_signal(runs: Mapping[str, SimResult], signal: str, ylabel: str, path: P
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     pay = first.meta.get("payload")
-    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)
+    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note, formats)
 
 
-def plot_mass(run: SimResult, path: Path, title: str, *, note: str | None = None) -> Path:
+def plot_mass(run: SimResult, path: Path, title: str, *, note: str | None = None,
+              formats=("png",)) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7.5, 3.2))
     ax.plot(run.t_s, run["mass"], color="tab:green", label="m (robot + payload)")
     ax.set_xlabel("t [s]")
@@ -90,35 +104,36 @@ def plot_mass(run: SimResult, path: Path, title: str, *, note: str | None = None
     ax.set_ylim(0, max(run["mass"].max() * 1.2, 1.0))
     ax.set_title(title)
     pay = run.meta.get("payload")
-    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)
+    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note, formats)
 
 
 def paper_figures(nominal: Mapping[str, SimResult], payload: Mapping[str, SimResult], out_dir: Path,
-                  *, setting: str, note: str | None = None) -> list[Path]:
-    """Write ``fig04_*.png`` … ``fig21_*.png`` into ``out_dir``; returns their paths."""
+                  *, setting: str, note: str | None = None, formats=("png",)) -> list[Path]:
+    """Write ``fig04_*`` … ``fig21_*`` (one file per format) into ``out_dir``; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [plot_paths(nominal, out_dir / "fig04_reference_path.png",
-                        "Fig 4 - reference path: sinusoid, then a line from t = 2π s",
-                        note=note, reference_only=True),
-             plot_paths(nominal, out_dir / "fig05_tracking.png",
-                        f"Fig 5 - path tracking, PID vs SMC, no payload ({setting})", note=note)]
+    kw = dict(note=note, formats=formats)
+    paths = [*plot_paths(nominal, out_dir / "fig04_reference_path.png",
+                         "Fig 4 - reference path: sinusoid, then a line from t = 2π s",
+                         reference_only=True, **kw),
+             *plot_paths(nominal, out_dir / "fig05_tracking.png",
+                         f"Fig 5 - path tracking, PID vs SMC, no payload ({setting})", **kw)]
     for i, (stem, sig, ylabel, what) in enumerate(_TIME_FIGS):
-        paths.append(plot_signal(nominal, sig, ylabel, out_dir / f"fig{6 + i:02d}_{stem}.png",
-                                 f"Fig {6 + i} - {what}, PID vs SMC, no payload ({setting})",
-                                 note=note, reference=_REF_OF.get(sig)))
-    paths.append(plot_mass(next(iter(payload.values())), out_dir / "fig13_total_mass.png",
-                           "Fig 13 - total mass of the robot", note=note))
-    paths.append(plot_paths(payload, out_dir / "fig14_tracking_payload.png",
-                            f"Fig 14 - path tracking, PID vs SMC, with payload ({setting})", note=note))
+        paths += plot_signal(nominal, sig, ylabel, out_dir / f"fig{6 + i:02d}_{stem}.png",
+                             f"Fig {6 + i} - {what}, PID vs SMC, no payload ({setting})",
+                             reference=_REF_OF.get(sig), **kw)
+    paths += plot_mass(next(iter(payload.values())), out_dir / "fig13_total_mass.png",
+                       "Fig 13 - total mass of the robot", **kw)
+    paths += plot_paths(payload, out_dir / "fig14_tracking_payload.png",
+                        f"Fig 14 - path tracking, PID vs SMC, with payload ({setting})", **kw)
     for i, (stem, sig, ylabel, what) in enumerate(_TIME_FIGS):
-        paths.append(plot_signal(payload, sig, ylabel, out_dir / f"fig{15 + i:02d}_{stem}_payload.png",
-                                 f"Fig {15 + i} - {what}, PID vs SMC, with payload ({setting})",
-                                 note=note, reference=_REF_OF.get(sig)))
+        paths += plot_signal(payload, sig, ylabel, out_dir / f"fig{15 + i:02d}_{stem}_payload.png",
+                             f"Fig {15 + i} - {what}, PID vs SMC, with payload ({setting})",
+                             reference=_REF_OF.get(sig), **kw)
     return paths
 
 
 def plot_position_error_settings(runs: Mapping[str, SimResult], path: Path, title: str,
-                                 *, note: str | None = None) -> Path:
+                                 *, note: str | None = None, formats=("png",)) -> list[Path]:
     """Position error against time (log scale) for several runs, e.g. sampled vs continuous."""
     fig, ax = plt.subplots(figsize=(7.5, 3.8))
     for label, r in runs.items():
@@ -129,7 +144,7 @@ def plot_position_error_settings(runs: Mapping[str, SimResult], path: Path, titl
     ax.set_title(title)
     first = next(iter(runs.values()))
     pay = first.meta.get("payload")
-    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note)
+    return _finish(fig, ax, path, pay.time_s if pay is not None else None, note, formats)
 
 
 RUN_FIGURES = {
@@ -141,15 +156,16 @@ RUN_FIGURES = {
 }
 
 
-def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: str | None = None) -> list[Path]:
-    """Figures of one run: ``path``, ``errors``, ``velocities``, ``wheels`` (PNG)."""
+def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: str | None = None,
+                formats=("png",)) -> list[Path]:
+    """Figures of one run: ``path``, ``errors``, ``velocities``, ``wheels``, one file per format."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     events = [p.time_s for p in result.meta.get("payloads", ())]
     for name in which:
         if name == "path":
-            paths.append(plot_paths({title: result}, out_dir / "path.png", f"Path vs reference - {title}",
-                                    note=note))
+            paths += plot_paths({title: result}, out_dir / "path.png", f"Path vs reference - {title}",
+                                note=note, formats=formats)
             continue
         panels = [p for p in RUN_FIGURES[name] if p[0] in result.signals]
         fig, axes = plt.subplots(len(panels), 1, figsize=(8.0, 2.4 * len(panels) + 0.6), sharex=True,
@@ -171,8 +187,5 @@ def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: st
         if note:
             fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35")
         fig.tight_layout(rect=(0, 0.02 if note else 0, 1, 1))
-        path = out_dir / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths += save_figure(fig, out_dir / f"{name}.png", formats, dpi=110)
     return paths

@@ -31,6 +31,9 @@ from ..sim.result import SimResult
 from ._atomic import atomic_directory
 from .metrics import CAPTURE_RADIUS_M, METRIC_UNITS, run_metrics
 from .plots import paper_figures, plot_position_error_settings
+from .report import write_report
+from .results import PLOT_SIGNALS, load_results
+from .run import write_run
 
 SCENARIOS = ("nominal", "payload")
 CONTROL_PERIOD_S = 1e-3
@@ -104,10 +107,15 @@ def load_paper_scenario(scenario: str, loop: str, gains: str = "paper",
         return load_scenario(p, overrides)
 
 
+def study_scenarios(gains: str = "paper", setting: Setting = CONTINUOUS) -> dict[tuple[str, str], Scenario]:
+    """The four scenarios of the paper's study, keyed by ``(scenario, controller)``."""
+    return {(scenario, loop): load_paper_scenario(scenario, loop, gains, setting)
+            for scenario in SCENARIOS for loop in LOOPS}
+
+
 def run_study(gains: str = "paper", setting: Setting = CONTINUOUS) -> dict[tuple[str, str], SimResult]:
     """The four runs of the paper from the shipped scenario files, keyed by ``(scenario, controller)``."""
-    return {(scenario, loop): build(load_paper_scenario(scenario, loop, gains, setting)).simulate()
-            for scenario in SCENARIOS for loop in LOOPS}
+    return {key: build(s).simulate() for key, s in study_scenarios(gains, setting).items()}
 
 
 def _window_iae(r: SimResult, t0: float, t1: float) -> float:
@@ -262,15 +270,21 @@ RMS e_y {vlevel["metrics"]["e_y_rms"]:.3g} m. This is why ddmr's default SMC act
 ## Files
 
 - `metrics.json`, `metrics.csv`: the four runs of the main setting (units: {", ".join(f"{k} [{u}]" for k, u in list(METRIC_UNITS.items())[:3])}, …, see docs).
-- `figures/fig04_*.png` … `fig21_*.png`: the paper's figures, main setting; `figures/extra_*.png`: continuous vs 1 kHz sampled.
+- `figures/fig04_*` … `fig21_*`: the paper's figures, main setting; `figures/extra_*`: continuous vs 1 kHz sampled.
+- `runs/{{nominal,payload}}_{{pid,smc}}/`: each run of the main setting as a results directory (as `ddmr run` writes it).
+- `report.html`: all of it in one interactive page (`ddmr report`); `ddmr animate {{this directory}}` draws the runs driving.
 """
 
 
-def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
-    """Run the study and write ``out_dir`` atomically; returns the main records and the table."""
+def reproduce(out_dir: Path, gains: str = "paper", *, formats: tuple[str, ...] = ("png",)) -> tuple[list[dict], str]:
+    """Run the study and write ``out_dir`` atomically; returns the main records and the table.
+
+    ``formats``: file formats of the figures (``"png"``, ``"pdf"``).
+    """
     main = main_setting(gains)
     other = SAMPLED_1KHZ if main is CONTINUOUS else CONTINUOUS
-    runs = run_study(gains, main)
+    scenarios = study_scenarios(gains, main)
+    runs = {key: build(s).simulate() for key, s in scenarios.items()}
     other_runs = run_study(gains, other)
     for r in list(runs.values()) + list(other_runs.values()):
         if not r.ok:
@@ -286,14 +300,15 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
         fig_dir = tmp / "figures"
         nominal = {c: runs["nominal", c] for c in LOOPS}
         payload = {c: runs["payload", c] for c in LOOPS}
-        paper_figures(nominal, payload, fig_dir, setting=main.label, note=note)
+        paper_figures(nominal, payload, fig_dir, setting=main.label, note=note, formats=formats)
         by_setting = {main: runs, other: other_runs}
         for scenario in SCENARIOS:
             compare = {f"{loop.upper()}, {s.label}": by_setting[s][scenario, loop]
                        for loop in LOOPS for s in (CONTINUOUS, SAMPLED_1KHZ)}
             plot_position_error_settings(
                 compare, fig_dir / f"extra_position_error_{scenario}.png",
-                f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note)
+                f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note,
+                formats=formats)
         doc = dict(ddmr_version=__version__, gains=gains, setting=dict(
             mode=main.mode, control_period_s=main.control_period_s, substeps=runs["nominal", "pid"].meta["substeps"], label=main.label,
             why=("continuous blocks, as the paper's Simulink model" if main.mode == "continuous"
@@ -307,4 +322,12 @@ def reproduce(out_dir: Path, gains: str = "paper") -> tuple[list[dict], str]:
         (tmp / "metrics.csv").write_text(buf.getvalue())
         (tmp / "reproduction.md").write_text(reproduction_markdown(
             gains, main, claims, records, other, other_claims, other_records, _voltage_level_smc(main)))
+        for (scenario, loop), s in scenarios.items():
+            run_dir = tmp / "runs" / f"{scenario}_{loop}"
+            run_dir.mkdir(parents=True)
+            # the signals the report and the animation draw; the figures are those of figures/
+            s = s.model_copy(update=dict(output=s.output.model_copy(update=dict(
+                signals=list(PLOT_SIGNALS), figures=False, parquet=False))))
+            write_run(run_dir, s, runs[scenario, loop], wall_time_s=runs[scenario, loop].meta["wall_time_s"])
+        write_report(load_results([tmp], names=[Path(out_dir).name]), tmp / "report.html")
     return records, metrics_table(records)

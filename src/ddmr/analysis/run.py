@@ -65,34 +65,47 @@ def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool)
     return written
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | str) -> tuple[SimResult, dict, dict]:
-    """Simulate ``scenario`` and write ``out_dir``; returns (result, metrics, metadata)."""
+def run_scenario(scenario: Scenario, out_dir: Path | str, *,
+                 formats: tuple[str, ...] = ("png",)) -> tuple[SimResult, dict, dict]:
+    """Simulate ``scenario`` and write ``out_dir``; returns (result, metrics, metadata).
+
+    ``formats``: the file formats of the figures (``"png"``, ``"pdf"``).
+    """
     out_dir = Path(out_dir)
     spec = build(scenario)
     wall = time.perf_counter()
     result = spec.simulate()
     wall = time.perf_counter() - wall
+    with atomic_directory(out_dir) as tmp:
+        metrics, meta = write_run(tmp, scenario, result, wall_time_s=wall, formats=formats)
+    return result, metrics, meta
+
+
+def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_time_s: float,
+              formats: tuple[str, ...] = ("png",)) -> tuple[dict, dict]:
+    """Write the files of a results directory for ``result`` into the existing ``directory``
+    (scenario.toml, timeseries, metrics.json, figures/, metadata.json); returns (metrics, metadata)."""
     metrics = run_metrics(result) if len(result.t_s) > 1 else {}
     meta = dict(ddmr_version=__version__, scenario=scenario.name, seed=scenario.simulation.seed,
                 status="ok" if result.ok else "diverged",
                 reason=None if result.ok else divergence_reason(result),
-                wall_time_s=wall, created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                wall_time_s=wall_time_s, created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 python=platform.python_version(), assumptions=[MOTOR_ASSUMPTION_NOTE])
-    with atomic_directory(out_dir) as tmp:
-        (tmp / "scenario.toml").write_text(resolved_toml(scenario))
-        files = ["scenario.toml"]
-        files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet)
-        (tmp / "metrics.json").write_text(json.dumps(dict(status=meta["status"], **metrics), indent=2) + "\n")
-        files.append("metrics.json")
-        which = FIGURES if scenario.output.figures is True else (scenario.output.figures or [])
-        if which and len(result.t_s) > 1:
-            title = ", ".join(filter(None, [scenario.name, f"KBBC + {spec.controller.name.upper()}"]))
-            figs = run_figures(result, tmp / "figures", which, title=title,
-                               note=f"ddmr {__version__}. {MOTOR_ASSUMPTION_NOTE}")
-            files += [f"figures/{p.name}" for p in figs]
-        meta["files"] = files + ["metadata.json"]
-        (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
-    return result, metrics, meta
+    tmp = Path(directory)
+    (tmp / "scenario.toml").write_text(resolved_toml(scenario))
+    files = ["scenario.toml"]
+    files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet)
+    (tmp / "metrics.json").write_text(json.dumps(dict(status=meta["status"], **metrics), indent=2) + "\n")
+    files.append("metrics.json")
+    which = FIGURES if scenario.output.figures is True else (scenario.output.figures or [])
+    if which and len(result.t_s) > 1:
+        title = ", ".join(filter(None, [scenario.name, f"KBBC + {result.meta['controller'].name.upper()}"]))
+        figs = run_figures(result, tmp / "figures", which, title=title, formats=formats,
+                           note=f"ddmr {__version__}. {MOTOR_ASSUMPTION_NOTE}")
+        files += [f"figures/{p.name}" for p in figs]
+    meta["files"] = files + ["metadata.json"]
+    (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return metrics, meta
 
 
 def summary_table(metrics: dict, meta: dict) -> str:
