@@ -260,6 +260,42 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_animate(args) -> int:
+    from .analysis.animate import VIDEO_FORMATS, Animation, write_animation
+    out = Path(args.out)
+    if out.suffix.lower() not in VIDEO_FORMATS:
+        raise UserError(f"--out must end in .gif or .mp4, got {str(out)!r}")
+    if out.is_dir():
+        raise UserError(f"--out is a directory: {out}")
+    if args.fps <= 0:
+        raise UserError(f"--fps must be an integer > 0, got {args.fps}")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise UserError(f"--speed must be finite and > 0, got {args.speed!r}")
+    if out.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise UserError("--out .mp4 needs imageio-ffmpeg: pip install 'ddmr[video]' (or write a .gif)") from None
+    results = _load_results(args.dirs)
+    anim = Animation(results.runs, fps=args.fps, speed=args.speed, title=args.title)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    start = time.perf_counter()
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), disable=not sys.stdout.isatty()) as bar:
+        task = bar.add_task(f"rendering {out.name}", total=len(anim))
+        write_animation(anim, out, progress=lambda n: bar.update(task, advance=n))
+    print(f"wrote {out} ({len(anim)} frames, {anim.size_px[0]}x{anim.size_px[1]} px, {args.fps} fps, "
+          f"speed x{args.speed:g}, {out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ddmr", description="Trajectory tracking of differential-drive mobile robots.")
     parser.add_argument("--version", action="version", version=f"ddmr {__version__}")
@@ -293,6 +329,18 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default="report.html", metavar="FILE.html", help="default ./report.html")
     rp.add_argument("--title", help="the page title (default: what is compared)")
     rp.set_defaults(func=_cmd_report)
+    an = sub.add_parser("animate", help="a GIF or MP4 of the robots driving their runs",
+                        description="Animate one or more runs overlaid (result directories of `ddmr run`, or "
+                                    "a `ddmr reproduce` directory): robot to scale, reference point, trail, "
+                                    "clock, payload once it lands. Frame k shows t = k*speed/fps.")
+    an.add_argument("dirs", nargs="+", metavar="RESULTS_DIR")
+    an.add_argument("--out", default="animation.gif", metavar="FILE.gif|FILE.mp4",
+                    help="default ./animation.gif; .mp4 needs pip install 'ddmr[video]'")
+    an.add_argument("--fps", type=int, default=20, metavar="N", help="frames per second (default 20)")
+    an.add_argument("--speed", type=_positive_float, default=1.0, metavar="X",
+                    help="simulated seconds per second of video (default 1)")
+    an.add_argument("--title", help="the title on every frame (default: the runs compared)")
+    an.set_defaults(func=_cmd_animate)
     i = sub.add_parser("init", help="write a commented example scenario (the paper's nominal run)")
     i.add_argument("path", nargs="?", default="scenario.toml", metavar="PATH",
                    help="where to write it (default scenario.toml)")

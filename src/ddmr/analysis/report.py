@@ -79,8 +79,8 @@ def decimate(n: int, y: np.ndarray | None = None, max_points: int = MAX_POINTS) 
 
     >>> decimate(5).tolist()
     [0, 1, 2, 3, 4]
-    >>> decimate(10, np.array([0, 9, 1, 8, 2, 7, 3, 6, 4, 5.]), max_points=4).tolist()
-    [0, 1, 4, 6, 8, 9]
+    >>> decimate(10, np.array([0, 9, 1, 8, 2, 7, 3, 6, 4, 5.]), max_points=6).tolist()
+    [0, 1, 5, 6, 9]
     """
     if n <= max_points:
         return np.arange(n)
