@@ -127,12 +127,14 @@ class Animation:
         bw, bh = self.bounds[1] - self.bounds[0], self.bounds[3] - self.bounds[2]
         W, H = self.size_px
         self.fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=12, weight="bold")
-        if bw / bh > 2.5:            # a long path: overview as a strip on top
-            over = [0.06, 0.72, 0.92, 0.19]
+        if bw / bh > 2.5:            # a long path: overview as a strip on top, legend beside it
+            over = [0.06, 0.72, 0.64, 0.19]
             main = [0.06, 0.04, 0.92, 0.65]
-        else:                        # a compact path: overview at the right
+            self.legend_at = (0.72, 0.94)
+        else:                        # a compact path: overview at the right, legend below it
             over = [0.71, 0.40, 0.27, 0.50]
             main = [0.06, 0.04, 0.62, 0.87]
+            self.legend_at = (0.71, 0.37)
         self.ax_over = self.fig.add_axes(over)
         self.ax = self.fig.add_axes(main)
         for ax in (self.ax, self.ax_over):
@@ -141,8 +143,7 @@ class Animation:
             ax.grid(True, alpha=0.25, lw=0.6)
         self.ax_over.set_xlim(self.bounds[0], self.bounds[1])
         self.ax_over.set_ylim(self.bounds[2], self.bounds[3])
-        self.ax_over.set_title("whole path (box: the view below)" if bw / bh > 2.5 else "whole path (box: the view)",
-                               fontsize=8, pad=2, loc="left")
+        self.ax_over.set_title("whole path (box: the view)", fontsize=8, pad=2, loc="left")
         self.ax.set_xlabel("x [m]", fontsize=8, labelpad=1)
         self.ax.set_ylabel("y [m]", fontsize=8, labelpad=1)
         self.ax.xaxis.set_label_coords(0.995, 0.035)
@@ -204,8 +205,14 @@ class Animation:
                     Line2D([], [], ls="", marker="o", mfc="white", mec="black", mew=1.6, label="reference point")]
         if any(r.payloads for r in self.runs):
             handles.append(Patch(fc=PAYLOAD_COLOR, ec="#145214", label="payload (once landed)"))
-        self.legend = ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.85)
-        self.legend.set_zorder(13)
+        self.legend = self.fig.legend(handles=handles, loc="upper left", bbox_to_anchor=self.legend_at, fontsize=8,
+                                      ncol=2 if len(handles) > 7 else 1, frameon=False)
+        # blitting: everything outside the view that moves is drawn per frame on a saved background
+        self._moving_over = [self.view_box] + [a[k] for a in self.robots for k in ("trail_over", "dot_over")]
+        for artist in (self.ax, *self._moving_over):
+            artist.set_animated(True)
+        self.canvas.draw()
+        self._background = self.canvas.copy_from_bbox(self.fig.bbox)
 
     def robot_geometry(self, run) -> dict:
         robot = run.scenario.get("robot", {})
@@ -266,7 +273,10 @@ class Animation:
     def frame(self, t: float) -> np.ndarray:
         """The frame at simulated time ``t`` [s], ``(height, width, 3)`` uint8 RGB."""
         self.update(t)
-        self.canvas.draw()
+        self.canvas.restore_region(self._background)
+        self.fig.draw_artist(self.ax)          # the view moves with the robots: drawn whole
+        for artist in self._moving_over:
+            self.ax_over.draw_artist(artist)
         rgba = np.asarray(self.canvas.buffer_rgba())
         return rgba[..., :3].copy()
 
