@@ -230,6 +230,7 @@ class Animation:
         """Move every artist to simulated time ``t`` [s]."""
         centre = []
         landed = []
+        labels_at = []              # one "1 kg" label where several robots' payloads overlap
         for art in self.robots:
             r, shape = art["run"], art["shape"]
             x, y, th, xr, yr, k = self._sample(r, t)
@@ -253,14 +254,18 @@ class Animation:
             for p, box, label in art["payloads"]:
                 on = r.t_s[k] >= p["time_s"]
                 box.set_visible(on)
-                label.set_visible(on)
+                label.set_visible(False)
                 if on:
                     side = 0.55 * (shape["chassis"][:, 1].max())
                     cx = shape["payload_at"][0] + p["offset_m"]
                     sq = np.array([(cx - side / 2, -side / 2), (cx + side / 2, -side / 2),
                                    (cx + side / 2, side / 2), (cx - side / 2, side / 2)])
                     box.set_xy(_pose(sq, x, y, th))
-                    label.set_position(_pose(np.array([(cx, 0.0)]), x, y, th)[0])
+                    at = _pose(np.array([(cx, 0.0)]), x, y, th)[0]
+                    if all(np.hypot(*(at - q)) > side for q in labels_at):
+                        label.set_position(at)
+                        label.set_visible(True)
+                        labels_at.append(at)
                     landed.append(f"{p['mass_kg']:g} kg payload on {r.label} since {p['time_s']:g} s")
         cx, cy = np.mean(centre, axis=0)
         vw, vh = self.view_w, self.view_w * self.view_aspect
