@@ -118,6 +118,11 @@ def test_reproduce_end_to_end(tmp_path):
         assert len(list(csv.DictReader(fh))) == 4
     md = (out / "reproduction.md").read_text()
     assert md.count("holds") >= 5 and "1000 Hz sampled" in md
+    # each run as a results directory, and the report of all of it
+    assert sorted(p.name for p in (out / "runs").iterdir()) == [
+        "nominal_pid", "nominal_smc", "payload_pid", "payload_smc"]
+    assert (out / "runs" / "payload_smc" / "timeseries.csv").exists()
+    assert "does not hold" in (out / "report.html").read_text()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp dirs left
 
 

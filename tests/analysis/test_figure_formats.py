@@ -1,0 +1,43 @@
+"""Static figures for print: --format png, pdf or both."""
+
+import subprocess
+import sys
+
+import pytest
+
+from ddmr.analysis.plots import save_figure
+from ddmr.cli import main
+
+
+def test_run_writes_each_figure_in_each_format(tmp_path):
+    scen = tmp_path / "s.toml"
+    scen.write_text('[simulation]\nduration_s = 0.5\n[output]\nfigures = ["path", "errors"]\n')
+    out = tmp_path / "run"
+    assert main(["run", str(scen), "--out", str(out), "--format", "png,pdf"]) == 0
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["errors.pdf", "errors.png", "path.pdf", "path.png"]
+    assert (out / "figures" / "path.pdf").read_bytes().startswith(b"%PDF")
+    assert main(["run", str(scen), "--out", str(out), "--format", "pdf"]) == 0
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["errors.pdf", "path.pdf"]
+
+
+@pytest.mark.parametrize("value", ["svg", "png,jpeg", ","])
+def test_unknown_format_is_one_line_exit_2(tmp_path, value):
+    scen = tmp_path / "s.toml"
+    scen.write_text('[simulation]\nduration_s = 0.5\n')
+    res = subprocess.run([sys.executable, "-m", "ddmr.cli", "run", str(scen), "--out", str(tmp_path / "run"),
+                          "--format", value], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1
+    assert f"--format must be png, pdf or png,pdf, got {value!r}" in res.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_pdf_is_reproducible(tmp_path):
+    import matplotlib.pyplot as plt
+    pdfs = []
+    for name in ("a", "b"):
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [1, 0])
+        pdfs += save_figure(fig, tmp_path / f"{name}.png", ("pdf",))
+    assert pdfs[0].read_bytes() == pdfs[1].read_bytes()
+    with pytest.raises(ValueError, match="formats"):
+        save_figure(plt.figure(), tmp_path / "c.png", ("svg",))
