@@ -1,4 +1,4 @@
-"""Command line: ``ddmr init | validate | run | sweep | schema | reproduce | plant``.
+"""Command line: ``ddmr init | validate | run | sweep | schema | reproduce | report | animate | plant``.
 
 User errors print one line, ``ddmr: error: ...``, to stderr and exit with status 2; no
 traceback, and no output file is left behind (outputs are written to a temporary
@@ -148,7 +148,7 @@ def _cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("ddmr-runs") / slug
     if out.exists() and not out.is_dir():
         raise UserError(f"--out exists and is not a directory: {out}")
-    _, metrics, meta = run_scenario(scenario, out)
+    _, metrics, meta = run_scenario(scenario, out, formats=_formats(args.format))
     print(summary_table(metrics, meta))
     print(f"\nwrote {out}/")
     if meta["status"] != "ok":
@@ -213,17 +213,87 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _formats(text: str) -> tuple[str, ...]:
+    """``--format png``, ``--format pdf`` or ``--format png,pdf``."""
+    from .analysis.plots import FIGURE_FORMATS
+    formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        raise UserError(f"--format must be png, pdf or png,pdf, got {text!r}")
+    return formats
+
+
 def _cmd_reproduce(args) -> int:
     from .analysis.reproduce import reproduce
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out exists and is not a directory: {out}")
+    formats = _formats(args.format)
     start = time.perf_counter()
-    _, table = reproduce(out, gains=args.gains)
+    _, table = reproduce(out, gains=args.gains, formats=formats)
     print(table)
-    print(f"\nwrote {out}/ (metrics.json, metrics.csv, reproduction.md, figures/) "
+    print(f"\nwrote {out}/ (report.html, metrics.json, metrics.csv, reproduction.md, figures/, runs/) "
           f"in {time.perf_counter() - start:.1f} s")
     return 0
+
+
+def _load_results(dirs):
+    from .analysis.results import ResultsError, load_results
+    try:
+        return load_results(dirs)
+    except ResultsError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _cmd_report(args) -> int:
+    from .analysis.report import write_report
+    out = Path(args.out)
+    if out.is_dir():
+        raise UserError(f"--out is a directory: {out}")
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise UserError(f"--out must end in .html, got {str(out)!r}")
+    results = _load_results(args.dirs)
+    start = time.perf_counter()
+    write_report(results, out, title=args.title)
+    print(f"wrote {out} ({len(results.runs)} runs, {out.stat().st_size / 1e6:.1f} MB, "
+          f"{time.perf_counter() - start:.1f} s); open it in a browser, no network needed")
+    return 0
+
+
+def _cmd_animate(args) -> int:
+    from .analysis.animate import VIDEO_FORMATS, Animation, write_animation
+    out = Path(args.out)
+    if out.suffix.lower() not in VIDEO_FORMATS:
+        raise UserError(f"--out must end in .gif or .mp4, got {str(out)!r}")
+    if out.is_dir():
+        raise UserError(f"--out is a directory: {out}")
+    if args.fps <= 0:
+        raise UserError(f"--fps must be an integer > 0, got {args.fps}")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise UserError(f"--speed must be finite and > 0, got {args.speed!r}")
+    if out.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise UserError("--out .mp4 needs imageio-ffmpeg: pip install 'ddmr[video]' (or write a .gif)") from None
+    results = _load_results(args.dirs)
+    anim = Animation(results.runs, fps=args.fps, speed=args.speed, title=args.title)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    start = time.perf_counter()
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), disable=not sys.stdout.isatty()) as bar:
+        task = bar.add_task(f"rendering {out.name}", total=len(anim))
+        write_animation(anim, out, progress=lambda n: bar.update(task, advance=n))
+    print(f"wrote {out} ({len(anim)} frames, {anim.size_px[0]}x{anim.size_px[1]} px, {args.fps} fps, "
+          f"speed x{args.speed:g}, {out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -248,7 +318,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory (default ./ddmr-reproduction)")
     r.add_argument("--gains", choices=("paper", "tuned"), default="paper",
                    help="paper: Table A2 (default); tuned: retuned for a 1 kHz sampled loop")
+    r.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
+                   help="file format(s) of the figures (default png)")
     r.set_defaults(func=_cmd_reproduce)
+    rp = sub.add_parser("report", help="one self-contained HTML page comparing runs",
+                        description="Compare results directories (of `ddmr run`, or a `ddmr reproduce` "
+                                    "directory) in one HTML file that opens without network: scenarios, "
+                                    "metrics with the best value marked, interactive plots, the paper's claims.")
+    rp.add_argument("dirs", nargs="+", metavar="RESULTS_DIR")
+    rp.add_argument("--out", default="report.html", metavar="FILE.html", help="default ./report.html")
+    rp.add_argument("--title", help="the page title (default: what is compared)")
+    rp.set_defaults(func=_cmd_report)
+    an = sub.add_parser("animate", help="a GIF or MP4 of the robots driving their runs",
+                        description="Animate one or more runs overlaid (result directories of `ddmr run`, or "
+                                    "a `ddmr reproduce` directory): robot to scale, reference point, trail, "
+                                    "clock, payload once it lands. Frame k shows t = k*speed/fps.")
+    an.add_argument("dirs", nargs="+", metavar="RESULTS_DIR")
+    an.add_argument("--out", default="animation.gif", metavar="FILE.gif|FILE.mp4",
+                    help="default ./animation.gif; .mp4 needs pip install 'ddmr[video]'")
+    an.add_argument("--fps", type=int, default=20, metavar="N", help="frames per second (default 20)")
+    an.add_argument("--speed", type=_positive_float, default=1.0, metavar="X",
+                    help="simulated seconds per second of video (default 1)")
+    an.add_argument("--title", help="the title on every frame (default: the runs compared)")
+    an.set_defaults(func=_cmd_animate)
     i = sub.add_parser("init", help="write a commented example scenario (the paper's nominal run)")
     i.add_argument("path", nargs="?", default="scenario.toml", metavar="PATH",
                    help="where to write it (default scenario.toml)")
@@ -262,6 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--out", metavar="DIR", help="results directory (default ./ddmr-runs/NAME)")
     u.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key, e.g. --set controller.pid.kp=50 (TOML value; repeatable)")
+    u.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
+                   help="file format(s) of the figures (default png)")
     u.set_defaults(func=_cmd_run)
     w = sub.add_parser("sweep", help="run a sweep of scenarios (distributions over keys), resumable",
                        description="Run every draw of a sweep file with each controller through the "
