@@ -28,7 +28,6 @@ def run(spec: RunSpec, n_runs: int) -> np.ndarray:
     kw = spec.sim_kwargs
     T, sub = kw["control_period_s"], kw["substeps"]
     n_steps, h = int(round(kw["duration_s"] / T)), T / kw["substeps"]
-    pn = spec.nominal_plant.consts()
     cc = spec.controller.consts(spec.nominal_plant, period_s=T)
     pay = spec.disturbances.payloads
     k_pay = int(np.ceil(pay[0].time_s / T - 1e-9)) if pay else n_steps + 1

@@ -1,8 +1,6 @@
-"""Running a sweep through the batch engine, in chunks (issue 4, in progress)."""
+"""Running a sweep through the batch engine, in chunks."""
 
 from __future__ import annotations
-
-import copy
 
 import numpy as np
 
@@ -10,6 +8,16 @@ from ..scenario.build import build
 from ..scenario.load import ScenarioError, validate_data
 from ..sim.batch import METRIC_KEYS, simulate_batch
 from .spec import Sweep, draw, set_path
+
+
+def _copy_tree(node):
+    """A copy of a parsed TOML/JSON document (dicts, lists, scalars): ``copy.deepcopy``
+    without its generality, which cost most of a sweep's per-run set-up."""
+    if isinstance(node, dict):
+        return {k: _copy_tree(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_copy_tree(v) for v in node]
+    return node
 
 
 def run_specs(sweep: Sweep, base: dict, draws: dict[str, list], loop: str, indices) -> list:
@@ -21,7 +29,7 @@ def run_specs(sweep: Sweep, base: dict, draws: dict[str, list], loop: str, indic
     resolved = validate_data(base, source="base scenario").model_dump(mode="json", exclude_none=True)
     specs = []
     for i in indices:
-        doc = copy.deepcopy(resolved)
+        doc = _copy_tree(resolved)
         set_path(doc, "controller.velocity_loop", loop)
         for key, values in draws.items():
             set_path(doc, key, values[i])
