@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ddmr import PIDGains, PIDVelocity, Plant, TrackingController
-from ddmr.control.pid import pid_velocity
+from ddmr.control.pid import pid_law
 
 U_MAX = 12.0
 
@@ -17,9 +17,8 @@ def consts(velocity, plant=Plant()):
 
 
 def call(cc, e_v, e_w, xc, u_max=U_MAX):
-    dxc = np.full(6, np.nan)
-    u_r, u_l = pid_velocity(e_v, e_w, np.asarray(xc, float), cc, u_max, dxc)
-    return u_r, u_l, dxc
+    u_r, u_l, *rates = pid_law(e_v, e_w, np.asarray(xc, float), cc, u_max)
+    return u_r, u_l, np.array(rates)
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ddmr import DCMotors, IdealTorque, MotorParams, Plant, RobotParams, SlidingModeVelocity, TrackingController
-from ddmr.control.sliding_mode import smc_velocity, torque_level_model, voltage_level_model
+from ddmr.control.sliding_mode import smc_law, torque_level_model, voltage_level_model
 from ddmr.model import plant_derivative
 
 PLANTS = {
@@ -94,11 +94,9 @@ def test_torque_level_model_with_friction_matches_dc_plant(seed):
 
 def _kernel(ctrl, plant, s, e_v, e_w, vc_dot, wc_dot, xc):
     cc = TrackingController(velocity=ctrl).consts(plant)
-    dxc = np.full(6, np.nan)
-    sig = np.full(2, np.nan)
-    u_r, u_l = smc_velocity(np.asarray(s, float), e_v, e_w, vc_dot, wc_dot, np.asarray(xc, float),
-                            cc, plant.consts(), dxc, sig)
-    return u_r, u_l, dxc, sig
+    u_r, u_l, *rest = smc_law(np.asarray(s, float), e_v, e_w, vc_dot, wc_dot, np.asarray(xc, float),
+                              cc, plant.consts())
+    return u_r, u_l, np.array(rest[:6]), np.array(rest[6:])
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -187,8 +185,7 @@ def test_torque_to_voltage_conversion_produces_the_torque(seed):
     pn_tq = pn_dc._replace(actuator=torque.consts().actuator)
     out = []
     for pn in (pn_tq, pn_dc):
-        dxc, sig = np.empty(6), np.empty(2)
-        out.append(smc_velocity(s, *args[:4], np.asarray(args[4], float), cc, pn, dxc, sig))
+        out.append(smc_law(s, *args[:4], np.asarray(args[4], float), cc, pn)[:2])
     (tau_r, tau_l), (u_r, u_l) = out
     assert max(abs(u_r), abs(u_l)) < 12.0
     assert (u_r, u_l) != (tau_r, tau_l)

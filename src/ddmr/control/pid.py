@@ -123,12 +123,3 @@ def pid_law(e_v, e_w, xc, cc, u_max):
     u_ls = saturate(u_l, u_max)
     return (u_r, u_l, cc.ki_v * e_v + cc.aw_v * ((u_rs + u_ls) - u1),
             cc.ki_w * e_w + cc.aw_w * ((u_rs - u_ls) - u2), d_v, d_w, 0.0, 0.0)
-
-
-@jit_inline
-def pid_velocity(e_v, e_w, xc, cc, u_max, dxc):
-    """:func:`pid_law`, writing the state rates into the array ``dxc``."""
-    r = pid_law(e_v, e_w, xc, cc, u_max)
-    for j in range(6):
-        dxc[j] = r[2 + j]
-    return r[0], r[1]

@@ -173,14 +173,3 @@ def smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn):
         u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
         u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
     return u_r, u_l, (ueq1 - xc[0]) / cc.tau_f, (ueq2 - xc[1]) / cc.tau_f, e_v, e_w, d4, d5, s_v, s_w
-
-
-@jit_inline
-def smc_velocity(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn, dxc, sig):
-    """:func:`smc_law`, writing the state rates into ``dxc`` (6,) and ``σ`` into ``sig`` (2,)."""
-    r = smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn)
-    for j in range(6):
-        dxc[j] = r[2 + j]
-    sig[0] = r[8]
-    sig[1] = r[9]
-    return r[0], r[1]

@@ -270,7 +270,7 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, loop):
 
 @jit_inline
 def _lanes_rk4(w, actuator, h):
-    """One :func:`ddmr.model.plant.plant_rk4_step` of every lane, then the divergence flags."""
+    """One :func:`ddmr.model.plant.plant_rk4_step` of every lane."""
     for l in range(LANES):
         r = plant_rk4_step(_lane_state(w, _S, l), _lane(w, _U, l), _lane(w, _U + 1, l),
                            _lane_plant(w, _PC, l, actuator), h)
@@ -280,6 +280,7 @@ def _lanes_rk4(w, actuator, h):
 
 @jit_inline
 def _lanes_check(w):
+    """``_BAD`` = 1 for every lane whose state left its bounds (:func:`ddmr.sim.engine._diverged`)."""
     for l in range(LANES):
         bad = _diverged(_lane_state(w, _S, l)) or not math.isfinite(_lane(w, _XC, l))
         w[_BAD * LANES + l] = 1.0 if bad else 0.0
@@ -397,7 +398,8 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     -------
     dict
         ``{metric: ndarray (N,)}`` for :data:`METRIC_KEYS` (NaN where a metric does not
-        exist, e.g. no capture) and ``"ok"``: bool (N,), False where a run diverged.
+        exist, e.g. no capture, and every metric of a run that diverged) and ``"ok"``:
+        bool (N,), False where a run diverged.
     """
     if isinstance(trace_every, bool) or not isinstance(trace_every, int) or trace_every < 0:
         raise ValueError(f"`trace_every` must be an integer >= 0, got {trace_every!r}.")
