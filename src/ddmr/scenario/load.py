@@ -157,6 +157,12 @@ def validate_data(data: Any, *, source: str = "<scenario>", base_dir: Path | str
     stand in) and the document is checked again, so that problems between keys and those
     only the built objects can see are reported too, not hidden behind the first ones.
     """
+    return validate_and_build(data, source=source, base_dir=base_dir)[0]
+
+
+def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path | str = "."):
+    """:func:`validate_data` and the :class:`ddmr.scenario.RunSpec` its check built, as
+    ``(scenario, spec)``: for callers that need both (a sweep), built once."""
     if not isinstance(data, dict):
         raise ScenarioError([f"{source}: a scenario must be a table of sections, got {type(data).__name__}"])
     from .build import build      # building catches what only the domain objects know
@@ -177,11 +183,11 @@ def validate_data(data: Any, *, source: str = "<scenario>", base_dir: Path | str
                 break
             continue
         try:
-            build(scenario)
+            spec = build(scenario)
         except ScenarioError as exc:
             problems += [f"{source}: {p}" for p in exc.problems]
         if not problems:
-            return scenario
+            return scenario, spec
         break
     raise ScenarioError(list(dict.fromkeys(problems)))
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..scenario.build import build
-from ..scenario.load import ScenarioError, validate_data
+from ..scenario.load import ScenarioError, validate_and_build, validate_data
 from ..sim.batch import METRIC_KEYS, simulate_batch
 from .spec import Sweep, draw, set_path
 
@@ -34,7 +33,7 @@ def run_specs(sweep: Sweep, base: dict, draws: dict[str, list], loop: str, indic
         for key, values in draws.items():
             set_path(doc, key, values[i])
         try:
-            specs.append(build(validate_data(doc, source=f"run {i}")))
+            specs.append(validate_and_build(doc, source=f"run {i}")[1])
         except ScenarioError as exc:
             raise ScenarioError([f"{p} (drawn values: "
                                  + ", ".join(f"{k}={v[i]!r}" for k, v in draws.items()) + ")"
