@@ -149,8 +149,7 @@ def log_metrics(log, n, period, dc, u_max, out):
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, classic_rk4,
-                  phases, phase_steps,
+def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
                   pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, out, ok,
                   trace_every, traces):
     """Any mode and integrator: each run through :func:`ddmr.sim.engine._run_kernel`."""
@@ -160,7 +159,7 @@ def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b
         if noise_std[i].sum() > 0.0:
             draw_noise(noise_std[i], noise_seed[i], noise)
         z = z0[i].copy()
-        rows = _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, classic_rk4,
+        rows = _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
                            phases[i], phase_steps[i], _phase_consts(pn_rows[i]),
                            _cc_from_row(cc_rows[i]), noise, cpr, delay, log)
         ok[i] = rows > 0
@@ -458,7 +457,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
         idx = np.flatnonzero(per_run)
         o, f, tr = out[idx], ok[idx], traces[idx]
         _batch_kernel(z0[idx], ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
-                      tab.a, tab.b, tab.c, kw["integrator"] == "rk4", phases[idx], phase_steps[idx],
+                      tab.a, tab.b, tab.c, phases[idx], phase_steps[idx],
                       pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay,
                       first.plant.is_dc, u_max[idx], o, f, every, tr)
         out[idx], ok[idx], traces[idx] = o, f, tr

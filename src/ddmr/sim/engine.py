@@ -26,7 +26,7 @@ from ..model.motor import saturate
 from ..model.params import Payload
 from .._vecmath import SINCOS_MAX_ABS
 from ..model.plant import (I_L, I_R, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V, Plant, PlantConsts,
-                           drive_torques, plant_rhs, plant_rk4_step)
+                           drive_torques, plant_rhs)
 from ..trajectory.base import REF_LABELS, Trajectory
 from .disturbances import Disturbances
 from .integrators import get_integrator, rk_combine, rk_update
@@ -67,14 +67,6 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
         rk_combine(s, h, a[i], stages, i, N_STATE, tmp)
         plant_rhs(tmp, u, pc, stages[i])
     rk_update(s, h, b, stages, N_STATE)
-
-
-@jit_inline
-def plant_rk4_inplace(s, u, pc, h):
-    """:func:`ddmr.model.plant.plant_rk4_step` on the array ``s`` (8,), in place."""
-    r = plant_rk4_step((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]), u[0], u[1], pc, h)
-    for j in range(N_STATE):
-        s[j] = r[j]
 
 
 @jit_inline
@@ -143,12 +135,12 @@ def _measure(s, k, noise, cpr, counts, period, pn, out):
 
 
 @jit
-def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, classic_rk4,
+def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
                 phases, phase_step, pn, cc, noise, cpr, delay, log):
     """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
 
-    ``a, b, c`` is the integrator's tableau; with ``classic_rk4`` (the tableau is
-    ``"rk4"``) a sampled run takes :func:`plant_rk4_inplace`, the same numbers faster.
+    ``a, b, c`` is the integrator's tableau. (With ``"rk4"`` its step gives the very bits of
+    :func:`ddmr.model.plant.plant_rk4_step`, which the batch engine vectorises.)
 
     ``phases[p]`` are the plant constants from control step ``phase_step[p]`` on (payload
     events). Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written. A
@@ -202,10 +194,7 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
             for m in range(N_CTRL_STATE):
                 z[N_STATE + m] += period * dxc[m]
             for _ in range(substeps):
-                if classic_rk4:
-                    plant_rk4_inplace(s, u, pc, h)
-                else:
-                    plant_step(s, u, pc, h, a, b, stages, tmp)
+                plant_step(s, u, pc, h, a, b, stages, tmp)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
             row = log[k + 1]          # the state that broke the bounds, for the report
             row[:] = math.nan
@@ -327,7 +316,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         draw_noise(run.noise_std, run.noise_seed, noise)
     wall = time.perf_counter()
     rows = _run_kernel(z, ref, ref_step, n_steps, substeps, float(control_period_s), mode == "continuous",
-                       tab.a, tab.b, tab.c, integrator == "rk4", run.phases, run.phase_steps, run.pn, run.cc, noise,
+                       tab.a, tab.b, tab.c, run.phases, run.phase_steps, run.pn, run.cc, noise,
                        int(dist.encoder_counts_per_rev or 0), min(int(dist.delay_samples), n_steps + 1), log)
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED
