@@ -289,7 +289,7 @@ def _cmd_animate(args) -> int:
     return 0
 
 
-def _positive_float(text: str) -> float:
+def _float(text: str) -> float:
     try:
         return float(text)
     except ValueError:
@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--out", default="animation.gif", metavar="FILE.gif|FILE.mp4",
                     help="default ./animation.gif; .mp4 needs pip install 'ddmr[video]'")
     an.add_argument("--fps", type=int, default=20, metavar="N", help="frames per second (default 20)")
-    an.add_argument("--speed", type=_positive_float, default=1.0, metavar="X",
+    an.add_argument("--speed", type=_float, default=1.0, metavar="X",
                     help="simulated seconds per second of video (default 1)")
     an.add_argument("--title", help="the title on every frame (default: the runs compared)")
     an.set_defaults(func=_cmd_animate)
