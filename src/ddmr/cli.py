@@ -289,6 +289,12 @@ def _cmd_animate(args) -> int:
     return 0
 
 
+def _add_format_option(parser) -> None:
+    """``--format``, parsed by :func:`_formats`, for the commands that write figures."""
+    parser.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
+                        help="file format(s) of the figures (default png)")
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -318,8 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory (default ./ddmr-reproduction)")
     r.add_argument("--gains", choices=("paper", "tuned"), default="paper",
                    help="paper: Table A2 (default); tuned: retuned for a 1 kHz sampled loop")
-    r.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
-                   help="file format(s) of the figures (default png)")
+    _add_format_option(r)
     r.set_defaults(func=_cmd_reproduce)
     rp = sub.add_parser("report", help="one self-contained HTML page comparing runs",
                         description="Compare results directories (of `ddmr run`, or a `ddmr reproduce` "
@@ -354,8 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--out", metavar="DIR", help="results directory (default ./ddmr-runs/NAME)")
     u.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key, e.g. --set controller.pid.kp=50 (TOML value; repeatable)")
-    u.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
-                   help="file format(s) of the figures (default png)")
+    _add_format_option(u)
     u.set_defaults(func=_cmd_run)
     w = sub.add_parser("sweep", help="run a sweep of scenarios (distributions over keys), resumable",
                        description="Run every draw of a sweep file with each controller through the "
