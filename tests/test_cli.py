@@ -49,7 +49,7 @@ def test_plant_torque_actuator_and_payload(tmp_path):
     inp = _write(tmp_path / "in.csv", "t,tau_R,tau_L\n0,0.1,0.1\n1,0.1,0.1\n")
     for payload, extra in ((None, 0.0), ("1.0@0", 1.0)):
         out = tmp_path / "out.csv"
-        args = ["plant", "--inputs", inp, "--out", out, "--actuator", "torque"]
+        args = ["plant", "--inputs", inp, "--out", out, "--actuator", "torque", "--force"]
         res = ddmr(*args, *(["--payload", payload] if payload else []), cwd=tmp_path)
         assert res.returncode == 0, res.stderr
         with open(out) as fh:

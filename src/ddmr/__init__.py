@@ -4,19 +4,40 @@ Kinematics, reduced Lagrange dynamics and DC motors; kinematic backstepping with
 sliding-mode velocity loops; a compiled fixed-step simulator; and the reproduction of
 Yiğit & Sezgin (2023), "Trajectory Tracking via Backstepping Controller with PID or SMC
 for Mobile Robots", Sakarya Univ. J. Sci. 27(1).
+
+The names below are imported on first use (PEP 562), so that ``import ddmr`` and the
+command line start without compiling or importing the numerical stack.
 """
+
+import importlib
 
 __version__ = "0.1.0"
 
-from .control import (Backstepping, PIDGains, PIDVelocity, SlidingModeVelocity,  # noqa: E402
-                      TrackingController, make_controller)
-from .model import DCMotors, IdealTorque, MotorParams, Payload, Plant, RobotParams  # noqa: E402
-from .sim import SimResult, Status, replay, simulate  # noqa: E402
-from .trajectory import Circle, FigureEight, Line, SineThenLine, Trajectory, Waypoints  # noqa: E402
+_EXPORTS = {
+    "control": ("Backstepping", "PIDGains", "PIDVelocity", "SlidingModeVelocity", "TrackingController",
+                "make_controller"),
+    "model": ("DCMotors", "IdealTorque", "MotorParams", "Payload", "Plant", "RobotParams"),
+    "sim": ("SimResult", "Status", "replay", "simulate"),
+    "trajectory": ("Circle", "FigureEight", "Line", "SineThenLine", "Trajectory", "Waypoints"),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = [
-    "Backstepping", "Circle", "DCMotors", "FigureEight", "IdealTorque", "Line", "MotorParams",
-    "PIDGains", "PIDVelocity", "Payload", "Plant", "RobotParams", "SimResult", "SineThenLine",
-    "SlidingModeVelocity", "Status", "TrackingController", "Trajectory", "Waypoints",
-    "__version__", "make_controller", "replay", "simulate",
-]
+__all__ = sorted([*_WHERE, "__version__"])
+
+
+_SUBPACKAGES = ("analysis", "control", "model", "scenario", "sim", "sweep", "trajectory")
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f".{name}", __name__)
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ddmr' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

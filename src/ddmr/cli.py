@@ -8,7 +8,9 @@ file or directory and renamed into place when complete).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import re
 import sys
 import time
@@ -86,19 +88,13 @@ def read_inputs_csv(path: Path, actuator: str):
     return arr[:, 0], arr[:, 1:]
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    from .analysis._atomic import atomic_file
-    atomic_file(path, lambda tmp: tmp.write_text(text))
-
-
 def _cmd_plant(args) -> int:
     from .model.plant import DCMotors, IdealTorque, Plant
     from .sim.engine import replay
+    from .analysis.outputs import check_output_file, output_file, said
+    check_output_file(args.out, force=args.force, inputs=[args.inputs])
     t, u = read_inputs_csv(Path(args.inputs), args.actuator)
     payload = _parse_payload(args.payload) if args.payload else None
-    out = Path(args.out)
-    if out.is_dir():
-        raise UserError(f"--out is a directory: {out}")
     plant = Plant(actuator=DCMotors() if args.actuator == "dc" else IdealTorque())
     try:
         states = replay(plant, t, u, payload=payload)
@@ -107,18 +103,20 @@ def _cmd_plant(args) -> int:
         return EXIT_DIVERGED
     lines = [",".join(("t",) + plant.state_labels)]
     lines += [",".join(format(v, ".17g") for v in (ti, *row)) for ti, row in zip(t, states)]
-    _write_atomic(out, "\n".join(lines) + "\n")
+    with output_file(args.out, force=args.force, inputs=[args.inputs]) as target:
+        target.tmp.write_text("\n".join(lines) + "\n")
+    print(f"{said(target)} ({len(t)} rows)")
     return 0
 
 
 def _cmd_init(args) -> int:
     from importlib import resources
-    path = Path(args.path)
-    if path.exists() and not args.force:
-        raise UserError(f"{path} exists; use --force to overwrite it")
+
+    from .analysis.outputs import output_file, said
     template = (resources.files("ddmr") / "scenarios" / "paper_nominal_pid.toml").read_text()
-    _write_atomic(path, template)
-    print(f"wrote {path} (the paper's nominal run, KBBC + PID); run it with: ddmr run {path}")
+    with output_file(args.path, force=args.force, option="init") as target:
+        target.tmp.write_text(template)
+    print(f"{said(target)} (the paper's nominal run, KBBC + PID); run it with: ddmr run {args.path}")
     return 0
 
 
@@ -138,23 +136,34 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    from .analysis.outputs import said
     from .analysis.run import run_scenario, summary_table
     from .scenario import ScenarioError, load_scenario
     try:
         scenario = load_scenario(args.file, args.set)
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
-    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", scenario.name).strip("-.") or Path(args.file).stem
-    out = Path(args.out) if args.out else Path("ddmr-runs") / slug
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out exists and is not a directory: {out}")
-    _, metrics, meta = run_scenario(scenario, out, formats=_formats(args.format))
+    formats = _formats(args.format)
+    out = Path(args.out) if args.out else _default_run_dir(scenario.name, Path(args.file), args.force)
+    _, metrics, meta, target = run_scenario(scenario, out, formats=formats, force=args.force)
     print(summary_table(metrics, meta))
-    print(f"\nwrote {out}/")
+    print(f"\n{said(target)}/")
     if meta["status"] != "ok":
         print(f"ddmr: error: {args.file}: {meta['reason']}", file=sys.stderr)
         return EXIT_DIVERGED
     return 0
+
+
+def _default_run_dir(name: str, scenario_file: Path, force: bool) -> Path:
+    """``ddmr-runs/NAME``; if that exists (and ``force`` is off), ``ddmr-runs/NAME-2``, ``-3`` ...
+    so that a run without ``--out`` never replaces an earlier one."""
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-.") or scenario_file.stem
+    slug = slug.lstrip(".") or "run"
+    out = Path("ddmr-runs") / slug
+    n = 2
+    while not force and (out.exists() or out.with_name(f".{out.name}.partial").exists()):
+        out, n = Path("ddmr-runs") / f"{slug}-{n}", n + 1
+    return out
 
 
 def _cmd_schema(args) -> int:
@@ -224,15 +233,13 @@ def _formats(text: str) -> tuple[str, ...]:
 
 
 def _cmd_reproduce(args) -> int:
+    from .analysis.outputs import said
     from .analysis.reproduce import reproduce
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out exists and is not a directory: {out}")
     formats = _formats(args.format)
     start = time.perf_counter()
-    _, table = reproduce(out, gains=args.gains, formats=formats)
+    _, table, target = reproduce(Path(args.out), gains=args.gains, formats=formats, force=args.force)
     print(table)
-    print(f"\nwrote {out}/ (report.html, metrics.json, metrics.csv, reproduction.md, figures/, runs/) "
+    print(f"\n{said(target)}/ (report.html, metrics.json, metrics.csv, reproduction.md, figures/, runs/) "
           f"in {time.perf_counter() - start:.1f} s")
     return 0
 
@@ -246,27 +253,28 @@ def _load_results(dirs):
 
 
 def _cmd_report(args) -> int:
+    from .analysis.outputs import check_output_file
     from .analysis.report import write_report
     out = Path(args.out)
-    if out.is_dir():
-        raise UserError(f"--out is a directory: {out}")
     if out.suffix.lower() not in (".html", ".htm"):
         raise UserError(f"--out must end in .html, got {str(out)!r}")
+    check_output_file(out, force=args.force)
     results = _load_results(args.dirs)
     start = time.perf_counter()
-    write_report(results, out, title=args.title)
-    print(f"wrote {out} ({len(results.runs)} runs, {out.stat().st_size / 1e6:.1f} MB, "
+    existed = out.exists()
+    write_report(results, out, title=args.title, force=args.force)
+    print(f"{'replaced' if existed else 'wrote'} {out} ({len(results.runs)} runs, {out.stat().st_size / 1e6:.1f} MB, "
           f"{time.perf_counter() - start:.1f} s); open it in a browser, no network needed")
     return 0
 
 
 def _cmd_animate(args) -> int:
     from .analysis.animate import VIDEO_FORMATS, Animation, write_animation
+    from .analysis.outputs import check_output_file
     out = Path(args.out)
     if out.suffix.lower() not in VIDEO_FORMATS:
         raise UserError(f"--out must end in .gif or .mp4, got {str(out)!r}")
-    if out.is_dir():
-        raise UserError(f"--out is a directory: {out}")
+    check_output_file(out, force=args.force)
     if args.fps <= 0:
         raise UserError(f"--fps must be an integer > 0, got {args.fps}")
     if not (math.isfinite(args.speed) and args.speed > 0):
@@ -283,8 +291,9 @@ def _cmd_animate(args) -> int:
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                   TimeRemainingColumn(), disable=not sys.stdout.isatty()) as bar:
         task = bar.add_task(f"rendering {out.name}", total=len(anim))
-        write_animation(anim, out, progress=lambda n: bar.update(task, advance=n))
-    print(f"wrote {out} ({len(anim)} frames, {anim.size_px[0]}x{anim.size_px[1]} px, {args.fps} fps, "
+        existed = out.exists()
+        write_animation(anim, out, progress=lambda n: bar.update(task, advance=n), force=args.force)
+    print(f"{'replaced' if existed else 'wrote'} {out} ({len(anim)} frames, {anim.size_px[0]}x{anim.size_px[1]} px, {args.fps} fps, "
           f"speed x{args.speed:g}, {out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
     return 0
 
@@ -293,6 +302,10 @@ def _add_format_option(parser) -> None:
     """``--format``, parsed by :func:`_formats`, for the commands that write figures."""
     parser.add_argument("--format", default="png", metavar="png|pdf|png,pdf",
                         help="file format(s) of the figures (default png)")
+
+
+def _add_force_option(parser, what: str) -> None:
+    parser.add_argument("--force", action="store_true", help=f"replace {what}")
 
 
 def _float(text: str) -> float:
@@ -316,6 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one row per input row: t,x,y,theta,v,omega[,i_R,i_L] (SI units)")
     p.add_argument("--actuator", choices=("dc", "torque"), default="dc", help="actuator model (default dc)")
     p.add_argument("--payload", metavar="KG@SECONDS", help="add a payload, e.g. 1.0@5")
+    _add_force_option(p, "an existing OUT.csv")
     p.set_defaults(func=_cmd_plant)
     r = sub.add_parser("reproduce", help="reproduce the paper's whole study",
                        description="Nominal and 1 kg payload runs with KBBC+PID and KBBC+SMC; writes "
@@ -325,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--gains", choices=("paper", "tuned"), default="paper",
                    help="paper: Table A2 (default); tuned: retuned for a 1 kHz sampled loop")
     _add_format_option(r)
+    _add_force_option(r, "an earlier reproduction in DIR")
     r.set_defaults(func=_cmd_reproduce)
     rp = sub.add_parser("report", help="one self-contained HTML page comparing runs",
                         description="Compare results directories (of `ddmr run`, or a `ddmr reproduce` "
@@ -333,6 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("dirs", nargs="+", metavar="RESULTS_DIR")
     rp.add_argument("--out", default="report.html", metavar="FILE.html", help="default ./report.html")
     rp.add_argument("--title", help="the page title (default: what is compared)")
+    _add_force_option(rp, "an existing FILE.html")
     rp.set_defaults(func=_cmd_report)
     an = sub.add_parser("animate", help="a GIF or MP4 of the robots driving their runs",
                         description="Animate one or more runs overlaid (result directories of `ddmr run`, or "
@@ -345,6 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--speed", type=_float, default=1.0, metavar="X",
                     help="simulated seconds per second of video (default 1)")
     an.add_argument("--title", help="the title on every frame (default: the runs compared)")
+    _add_force_option(an, "an existing video file")
     an.set_defaults(func=_cmd_animate)
     i = sub.add_parser("init", help="write a commented example scenario (the paper's nominal run)")
     i.add_argument("path", nargs="?", default="scenario.toml", metavar="PATH",
@@ -356,10 +373,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=_cmd_validate)
     u = sub.add_parser("run", help="run one scenario into a results directory")
     u.add_argument("file", metavar="FILE")
-    u.add_argument("--out", metavar="DIR", help="results directory (default ./ddmr-runs/NAME)")
+    u.add_argument("--out", metavar="DIR", help="results directory, new or empty (default ./ddmr-runs/NAME, "
+                                                "or NAME-2, -3 ... if that exists)")
     u.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key, e.g. --set controller.pid.kp=50 (TOML value; repeatable)")
     _add_format_option(u)
+    _add_force_option(u, "an earlier results directory DIR (only if it holds nothing but ddmr's files)")
     u.set_defaults(func=_cmd_run)
     w = sub.add_parser("sweep", help="run a sweep of scenarios (distributions over keys), resumable",
                        description="Run every draw of a sweep file with each controller through the "
@@ -381,10 +400,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status.
+
+    A user error (:class:`UserError`, or an output that may not be written) prints one
+    ``ddmr: error:`` line per problem and returns 2; Ctrl-C returns 130, a closed pipe on
+    stdout (``ddmr ... | head``) 141, as a shell reports SIGPIPE; an I/O error names its
+    file. ``DDMR_DEBUG=1`` shows the traceback of an unexpected error instead.
+    """
     try:
-        args = build_parser().parse_args(argv)
-        return args.func(args)
+        from .analysis.outputs import OutputError
+        try:
+            args = build_parser().parse_args(argv)
+            return args.func(args)
+        except OutputError as exc:
+            raise UserError(str(exc)) from None
     except UserError as exc:
         for line in str(exc).splitlines():      # one line per problem
             print(f"ddmr: error: {line}", file=sys.stderr)
@@ -392,6 +421,21 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("ddmr: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away: say nothing more, and keep Python from complaining at exit
+        with contextlib.suppress(OSError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except OSError as exc:
+        if os.environ.get("DDMR_DEBUG"):
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"ddmr: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except MemoryError:
+        print("ddmr: error: out of memory; make the run, sweep or animation smaller", file=sys.stderr)
+        return EXIT_DIVERGED
 
 
 if __name__ == "__main__":

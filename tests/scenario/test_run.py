@@ -21,7 +21,8 @@ SHORT = ["--set", "simulation.duration_s=1.0"]
 
 
 def partials(directory: Path, name: str) -> list[str]:
-    return sorted(p.name for p in directory.glob(f".{name}.partial-*"))
+    """Hidden leftovers of writing ``name``: its claim ``.NAME.partial`` and any temporary names."""
+    return sorted(p.name for p in directory.glob(f".{name}.*"))
 
 
 def read_csv(path: Path):
@@ -74,7 +75,9 @@ def test_run_writes_a_complete_results_directory(nominal):
     assert {"scenario.toml", "metadata.json", "timeseries.csv", "metrics.json"} <= names
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["status"] == "ok" and meta["reason"] is None
-    assert set(meta["files"]) == names, "metadata lists exactly what was written"
+    assert set(meta["files"]) == names - {".ddmr.json"}, "metadata lists exactly what was written"
+    manifest = json.loads((out / ".ddmr.json").read_text())
+    assert manifest["kind"] == "run" and set(manifest["files"]) == names - {".ddmr.json"}
     assert meta["seed"] == 0 and meta["scenario"] == "paper-nominal-pid"
 
 
@@ -149,12 +152,17 @@ def test_output_signals_and_figures_false(tmp_path, capsys, template):
     assert not any(f.startswith("figures/") for f in meta["files"])
 
 
-def test_run_replaces_an_existing_results_directory(tmp_path, capsys, template):
+def test_run_replaces_an_earlier_results_directory_only_with_force(tmp_path, capsys, template):
     out = tmp_path / "res"
-    out.mkdir()
-    (out / "stale.txt").write_text("old")
-    assert main(["run", str(template), "--out", str(out), *SHORT, "--set", "output.figures=false"]) == 0
-    assert not (out / "stale.txt").exists() and (out / "metadata.json").exists()
+    args = ["run", str(template), "--out", str(out), *SHORT, "--set", "output.figures=false"]
+    assert main(args) == 0
+    first = (out / "metadata.json").read_text()
+    capsys.readouterr()
+    assert main(args) == 2
+    assert "holds earlier ddmr results (run); use --force" in capsys.readouterr().err
+    assert (out / "metadata.json").read_text() == first
+    assert main(args + ["--force"]) == 0
+    assert f"replaced {out}/" in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"], "no .res.old / partial left"
 
 
@@ -244,11 +252,11 @@ def _start(template, out, duration, cwd):
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
-def _wait_for_partial(proc, out, timeout):
-    """Poll until the temporary directory exists (the writing phase), or ``timeout``."""
+def _wait_for_writing(proc, out, timeout):
+    """Poll until the results are being written (the claim holds scenario.toml), or ``timeout``."""
     end = time.monotonic() + timeout
     while time.monotonic() < end and proc.poll() is None:
-        if partials(out.parent, out.name):
+        if (out.parent / f".{out.name}.partial" / "scenario.toml").exists():
             return True
         time.sleep(0.02)
     return False
@@ -262,14 +270,20 @@ def test_sigkill_while_simulating_leaves_no_results_directory(tmp_path, template
     out = tmp_path / "results"
     proc = _start(template, out, 1000, tmp_path)
     try:
-        assert not _wait_for_partial(proc, out, 1.5), "still simulating after 1.5 s"
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not (tmp_path / ".results.partial").exists():
+            time.sleep(0.02)        # the claim is made before the simulation starts
+        assert not _wait_for_writing(proc, out, 1.0), "still simulating 1 s after the claim"
         assert proc.poll() is None, proc.communicate()
     finally:
         proc.kill()
         proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     assert not out.exists()
-    assert list(tmp_path.iterdir()) == []
+    # only the hidden claim is left; the next command to write there clears it
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".results.partial"]
+    assert main(["run", str(template), "--out", str(out), *SHORT, "--set", "output.figures=false"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
 
 
 @posix_only
@@ -277,15 +291,14 @@ def test_sigkill_while_writing_leaves_nothing_complete_looking(tmp_path, templat
     out = tmp_path / "results"
     proc = _start(template, out, 200, tmp_path)
     try:
-        assert _wait_for_partial(proc, out, 60), "the temporary directory never appeared"
+        assert _wait_for_writing(proc, out, 60), "the results were never written"
     finally:
         proc.kill()
         proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     assert not out.exists()
-    # what SIGKILL leaves is only the hidden temporary directory, never DIR itself
-    left = sorted(p.name for p in tmp_path.iterdir())
-    assert left and all(n.startswith(".results.partial-") for n in left), left
+    # what SIGKILL leaves is only the hidden claim, never DIR itself
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".results.partial"]
 
 
 @posix_only
@@ -293,7 +306,7 @@ def test_sigint_while_writing_cleans_up_and_exits_130(tmp_path, template):
     out = tmp_path / "results"
     proc = _start(template, out, 200, tmp_path)
     try:
-        assert _wait_for_partial(proc, out, 60), "the temporary directory never appeared"
+        assert _wait_for_writing(proc, out, 60), "the results were never written"
         time.sleep(0.2)     # into the writing (Python code: a SIGINT in the compiled kernel waits for it)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)

@@ -323,10 +323,11 @@ def _write_mp4(anim: Animation, path: Path, tick) -> None:
         writer.close()
 
 
-def write_animation(anim: Animation, out: Path | str, *, progress=None) -> Path:
+def write_animation(anim: Animation, out: Path | str, *, progress=None, force: bool = True) -> Path:
     """Render ``anim`` to ``out`` (``.gif`` or ``.mp4``) atomically; ``progress(n)`` is called
-    after each ``n`` frames. An MP4 needs imageio-ffmpeg (``pip install 'ddmr[video]'``)."""
-    from ._atomic import atomic_file
+    after each ``n`` frames. An MP4 needs imageio-ffmpeg (``pip install 'ddmr[video]'``).
+    An existing ``out`` is replaced only with ``force``."""
+    from .outputs import output_file
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in VIDEO_FORMATS:
@@ -334,5 +335,6 @@ def write_animation(anim: Animation, out: Path | str, *, progress=None) -> Path:
     if suffix == ".mp4":
         import imageio_ffmpeg  # noqa: F401  (fail before any work)
     tick = progress or (lambda n: None)
-    atomic_file(out, lambda tmp: (_write_gif if suffix == ".gif" else _write_mp4)(anim, tmp, tick))
+    with output_file(out, force=force) as target:
+        (_write_gif if suffix == ".gif" else _write_mp4)(anim, target.tmp, tick)
     return out

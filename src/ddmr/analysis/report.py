@@ -463,13 +463,18 @@ def build_report(results: Results, *, title: str | None = None) -> str:
 """
 
 
-def write_report(results: Results, out: Path | str, *, title: str | None = None) -> Path:
-    """Write :func:`build_report` to ``out`` atomically; returns ``out``."""
-    from ._atomic import atomic_file
+def write_report(results: Results, out: Path | str, *, title: str | None = None,
+                 force: bool = True) -> Path:
+    """Write :func:`build_report` to ``out`` atomically; returns ``out``.
+
+    An existing ``out`` is replaced only with ``force``
+    (:func:`ddmr.analysis.outputs.output_file`).
+    """
+    from .outputs import output_file
     text = build_report(results, title=title)
-    out = Path(out)
-    atomic_file(out, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    return out
+    with output_file(out, force=force) as target:
+        target.tmp.write_text(text, encoding="utf-8")
+    return Path(out)
 
 
 def plot_specs(text: str) -> dict[str, dict]:

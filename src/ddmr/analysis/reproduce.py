@@ -28,7 +28,7 @@ from ..scenario.build import build
 from ..scenario.load import load_scenario
 from ..scenario.model import Scenario
 from ..sim.result import SimResult
-from ._atomic import atomic_directory
+from .outputs import output_directory
 from .metrics import CAPTURE_RADIUS_M, METRIC_UNITS, run_metrics
 from .plots import paper_figures, plot_position_error_settings
 from .report import write_report
@@ -276,11 +276,21 @@ RMS e_y {vlevel["metrics"]["e_y_rms"]:.3g} m. This is why ddmr's default SMC act
 """
 
 
-def reproduce(out_dir: Path, gains: str = "paper", *, formats: tuple[str, ...] = ("png",)) -> tuple[list[dict], str]:
-    """Run the study and write ``out_dir`` atomically; returns the main records and the table.
+def reproduce(out_dir: Path, gains: str = "paper", *, formats: tuple[str, ...] = ("png",),
+              force: bool = False):
+    """Run the study and write ``out_dir`` atomically; returns the main records, the table
+    and the written :class:`ddmr.analysis.outputs.Target`.
 
-    ``formats``: file formats of the figures (``"png"``, ``"pdf"``).
+    ``formats``: file formats of the figures (``"png"``, ``"pdf"``). An existing
+    reproduction in ``out_dir`` is replaced only with ``force``; ``out_dir`` is checked
+    (and claimed) before anything is simulated.
     """
+    with output_directory(out_dir, kind="reproduction", force=force) as target:
+        records, table = _reproduce_into(target.tmp, Path(out_dir).name, gains, formats)
+    return records, table, target
+
+
+def _reproduce_into(tmp: Path, name: str, gains: str, formats) -> tuple[list[dict], str]:
     main = main_setting(gains)
     other = SAMPLED_1KHZ if main is CONTINUOUS else CONTINUOUS
     scenarios = study_scenarios(gains, main)
@@ -295,39 +305,38 @@ def reproduce(out_dir: Path, gains: str = "paper", *, formats: tuple[str, ...] =
     other_records = _metric_records(other_runs, other_mets, gains, other)
     claims, other_claims = check_claims(runs, mets), check_claims(other_runs, other_mets)
 
-    with atomic_directory(Path(out_dir)) as tmp:
-        note = f"ddmr {__version__}, {gains} gains. Motor parameters ASSUMED (the paper gives none, SPEC 1.4)."
-        fig_dir = tmp / "figures"
-        nominal = {c: runs["nominal", c] for c in LOOPS}
-        payload = {c: runs["payload", c] for c in LOOPS}
-        paper_figures(nominal, payload, fig_dir, setting=main.label, note=note, formats=formats)
-        by_setting = {main: runs, other: other_runs}
-        for scenario in SCENARIOS:
-            compare = {f"{loop.upper()}, {s.label}": by_setting[s][scenario, loop]
-                       for loop in LOOPS for s in (CONTINUOUS, SAMPLED_1KHZ)}
-            plot_position_error_settings(
-                compare, fig_dir / f"extra_position_error_{scenario}.png",
-                f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note,
-                formats=formats)
-        doc = dict(ddmr_version=__version__, gains=gains, setting=dict(
-            mode=main.mode, control_period_s=main.control_period_s, substeps=runs["nominal", "pid"].meta["substeps"], label=main.label,
-            why=("continuous blocks, as the paper's Simulink model" if main.mode == "continuous"
-                 else "the tuned gains are designed for a 1 kHz sampled controller")),
-            assumptions=ASSUMPTIONS, units=METRIC_UNITS, runs=records, claims=claims)
-        (tmp / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=list(records[0]), lineterminator="\n")
-        writer.writeheader()
-        writer.writerows({k: ("" if v is None else v) for k, v in rec.items()} for rec in records)
-        (tmp / "metrics.csv").write_text(buf.getvalue())
-        (tmp / "reproduction.md").write_text(reproduction_markdown(
-            gains, main, claims, records, other, other_claims, other_records, _voltage_level_smc(main)))
-        for (scenario, loop), s in scenarios.items():
-            run_dir = tmp / "runs" / f"{scenario}_{loop}"
-            run_dir.mkdir(parents=True)
-            # the signals the report and the animation draw; the figures are those of figures/
-            s = s.model_copy(update=dict(output=s.output.model_copy(update=dict(
-                signals=list(PLOT_SIGNALS), figures=False, parquet=False))))
-            write_run(run_dir, s, runs[scenario, loop], wall_time_s=runs[scenario, loop].meta["wall_time_s"])
-        write_report(load_results([tmp], names=[Path(out_dir).name]), tmp / "report.html")
+    note = f"ddmr {__version__}, {gains} gains. Motor parameters ASSUMED (the paper gives none, SPEC 1.4)."
+    fig_dir = tmp / "figures"
+    nominal = {c: runs["nominal", c] for c in LOOPS}
+    payload = {c: runs["payload", c] for c in LOOPS}
+    paper_figures(nominal, payload, fig_dir, setting=main.label, note=note, formats=formats)
+    by_setting = {main: runs, other: other_runs}
+    for scenario in SCENARIOS:
+        compare = {f"{loop.upper()}, {s.label}": by_setting[s][scenario, loop]
+                   for loop in LOOPS for s in (CONTINUOUS, SAMPLED_1KHZ)}
+        plot_position_error_settings(
+            compare, fig_dir / f"extra_position_error_{scenario}.png",
+            f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note,
+            formats=formats)
+    doc = dict(ddmr_version=__version__, gains=gains, setting=dict(
+        mode=main.mode, control_period_s=main.control_period_s, substeps=runs["nominal", "pid"].meta["substeps"], label=main.label,
+        why=("continuous blocks, as the paper's Simulink model" if main.mode == "continuous"
+             else "the tuned gains are designed for a 1 kHz sampled controller")),
+        assumptions=ASSUMPTIONS, units=METRIC_UNITS, runs=records, claims=claims)
+    (tmp / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(records[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: ("" if v is None else v) for k, v in rec.items()} for rec in records)
+    (tmp / "metrics.csv").write_text(buf.getvalue())
+    (tmp / "reproduction.md").write_text(reproduction_markdown(
+        gains, main, claims, records, other, other_claims, other_records, _voltage_level_smc(main)))
+    for (scenario, loop), s in scenarios.items():
+        run_dir = tmp / "runs" / f"{scenario}_{loop}"
+        run_dir.mkdir(parents=True)
+        # the signals the report and the animation draw; the figures are those of figures/
+        s = s.model_copy(update=dict(output=s.output.model_copy(update=dict(
+            signals=list(PLOT_SIGNALS), figures=False, parquet=False))))
+        write_run(run_dir, s, runs[scenario, loop], wall_time_s=runs[scenario, loop].meta["wall_time_s"])
+    write_report(load_results([tmp], names=[name]), tmp / "report.html")
     return records, metrics_table(records)

@@ -24,7 +24,7 @@ from ..model.params import MOTOR_ASSUMPTION_NOTE
 from ..scenario.build import build
 from ..scenario.model import FIGURES, Scenario
 from ..sim.result import SimResult
-from ._atomic import atomic_directory
+from .outputs import Target, output_directory
 from .metrics import run_metrics
 from .plots import run_figures
 
@@ -65,20 +65,22 @@ def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool)
     return written
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | str, *,
-                 formats: tuple[str, ...] = ("png",)) -> tuple[SimResult, dict, dict]:
-    """Simulate ``scenario`` and write ``out_dir``; returns (result, metrics, metadata).
+def run_scenario(scenario: Scenario, out_dir: Path | str, *, formats: tuple[str, ...] = ("png",),
+                 force: bool = False) -> tuple[SimResult, dict, dict, Target]:
+    """Simulate ``scenario`` and write the results directory ``out_dir``.
 
-    ``formats``: the file formats of the figures (``"png"``, ``"pdf"``).
+    ``formats``: the file formats of the figures (``"png"``, ``"pdf"``). ``out_dir`` is
+    claimed before the simulation (:func:`ddmr.analysis.outputs.output_directory`: an
+    existing results directory is replaced only with ``force``). Returns (result,
+    metrics, metadata, the written target).
     """
-    out_dir = Path(out_dir)
     spec = build(scenario)
-    wall = time.perf_counter()
-    result = spec.simulate()
-    wall = time.perf_counter() - wall
-    with atomic_directory(out_dir) as tmp:
-        metrics, meta = write_run(tmp, scenario, result, wall_time_s=wall, formats=formats)
-    return result, metrics, meta
+    with output_directory(out_dir, kind="run", force=force) as target:
+        wall = time.perf_counter()
+        result = spec.simulate()
+        wall = time.perf_counter() - wall
+        metrics, meta = write_run(target.tmp, scenario, result, wall_time_s=wall, formats=formats)
+    return result, metrics, meta, target
 
 
 def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_time_s: float,

@@ -30,9 +30,11 @@ from ..scenario.load import validate_data
 from ..sim.batch import METRIC_KEYS, simulate_batch
 from ..sweep.run import run_specs
 from ..sweep.spec import Sweep, draw
-from ._atomic import atomic_directory, atomic_file
+from .outputs import atomic_file, output_directory
 
 TRACE_PERIOD_S = 0.05     # the position-error envelope is kept every 50 ms
+#: Files a sweep directory gains after it is created (its manifest lists them as patterns).
+SWEEP_PATTERNS = ("chunks/*.npz", "runs.csv", "runs.parquet", "summary.json", "metadata.json", "figures/*.png")
 KEY_METRICS = ("max_position_error_after_10s_m", "capture_time_s", "e_y_rms", "tau_R_peak_nm",
                "electrical_energy_j")
 
@@ -51,7 +53,8 @@ def prepare(directory: Path, sweep: Sweep, base: dict) -> None:
     if directory.exists():
         raise FileExistsError(directory)
     resolved = validate_data(base, source="base scenario").model_dump(mode="json", exclude_none=True)
-    with atomic_directory(directory) as tmp:
+    with output_directory(directory, kind="sweep", patterns=SWEEP_PATTERNS) as target:
+        tmp = target.tmp
         (tmp / "chunks").mkdir()
         (tmp / "base_scenario.toml").write_text(tomli_w.dumps(resolved))
         (tmp / "sweep.toml").write_text(tomli_w.dumps(
