@@ -91,6 +91,8 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     meta = dict(ddmr_version=__version__, scenario=scenario.name, seed=scenario.simulation.seed,
                 status="ok" if result.ok else "diverged",
                 reason=None if result.ok else divergence_reason(result),
+                diverged_at_s=result.diverged_at_s, samples=int(len(result.t_s)),
+                t_end_s=float(result.t_s[-1]),
                 wall_time_s=wall_time_s, created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 python=platform.python_version(), assumptions=[MOTOR_ASSUMPTION_NOTE])
     tmp = Path(directory)
