@@ -157,12 +157,15 @@ RUN_FIGURES = {
 
 
 def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: str | None = None,
-                formats=("png",)) -> list[Path]:
-    """Figures of one run: ``path``, ``errors``, ``velocities``, ``wheels``, one file per format."""
+                formats=("png",), progress=None) -> list[Path]:
+    """Figures of one run: ``path``, ``errors``, ``velocities``, ``wheels``, one file per format.
+    ``progress(done, total)`` is called before each figure and after the last."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     events = [p.time_s for p in result.meta.get("payloads", ())]
-    for name in which:
+    tick = progress or (lambda done, total: None)
+    for i, name in enumerate(which):
+        tick(i, len(which))
         if name == "path":
             paths += plot_paths({title: result}, out_dir / "path.png", f"Path vs reference - {title}",
                                 note=note, formats=formats)
@@ -188,4 +191,5 @@ def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: st
             fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35")
         fig.tight_layout(rect=(0, 0.02 if note else 0, 1, 1))
         paths += save_figure(fig, out_dir / f"{name}.png", formats, dpi=110)
+    tick(len(which), len(which))
     return paths

@@ -8,10 +8,11 @@ diverges still gets its directory, with ``status: "diverged"`` and the reason in
 
 from __future__ import annotations
 
-import csv
-import io
+import dataclasses
 import json
+import os
 import platform
+import shutil
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -23,6 +24,7 @@ from .. import __version__
 from ..model.params import MOTOR_ASSUMPTION_NOTE
 from ..scenario.build import build
 from ..scenario.model import FIGURES, Scenario
+from ..sim.engine import SIGNAL_UNITS
 from ..sim.result import SimResult
 from .outputs import Target, output_directory
 from .metrics import run_metrics
@@ -43,16 +45,33 @@ def divergence_reason(result: SimResult) -> str:
     return f"diverged at t = {t:.6g} s: {state}"
 
 
-def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool) -> list[str]:
+_BLOCK_ROWS = 20_000        # rows formatted and written at a time
+
+
+def _names(result: SimResult, signals) -> list[str]:
     names = list(result.signals) if signals == "all" else ["t"] + [s for s in signals if s != "t"]
-    names = [n for n in names if n in result.signals]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(names)
-    cols = [result[n] for n in names]
-    for row in zip(*cols):
-        w.writerow([format(float(v), ".17g") for v in row])
-    (directory / "timeseries.csv").write_text(buf.getvalue())
+    return [n for n in names if n in result.signals]
+
+
+def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool, *,
+                     progress=None) -> list[str]:
+    """Write ``timeseries.csv`` (17 significant digits: every float reads back exactly) and,
+    with ``parquet`` and pyarrow installed, ``timeseries.parquet``; returns their names.
+
+    Both are written block by block, so no text or table copy of the whole run is ever
+    held; ``progress(rows_done, rows_total)`` is called after each block.
+    """
+    names = _names(result, signals)
+    cols = [np.asarray(result[n], dtype=float) for n in names]
+    n = len(result.t_s)
+    tick = progress or (lambda done, total: None)
+    line = ",".join(["%.17g"] * len(names)) + "\n"
+    with open(directory / "timeseries.csv", "w", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        for start in range(0, n, _BLOCK_ROWS):
+            block = np.column_stack([c[start:start + _BLOCK_ROWS] for c in cols]).tolist()
+            fh.write("".join(line % tuple(row) for row in block))
+            tick(min(n, start + _BLOCK_ROWS), n)
     written = ["timeseries.csv"]
     if parquet:
         try:
@@ -60,33 +79,124 @@ def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool)
             import pyarrow.parquet as pq
         except ImportError:
             return written
-        pq.write_table(pa.table({n: np.asarray(result[n]) for n in names}), directory / "timeseries.parquet")
+        schema = pa.schema([(name, pa.float64()) for name in names])
+        rows = 10 * _BLOCK_ROWS
+        with pq.ParquetWriter(directory / "timeseries.parquet", schema) as writer:
+            for start in range(0, max(n, 1), rows):
+                writer.write_table(pa.table({name: c[start:start + rows] for name, c in zip(names, cols)},
+                                            schema=schema))
         written.append("timeseries.parquet")
     return written
 
 
+def max_run_memory_bytes() -> int:
+    """The most memory one run may plan to use [bytes]: half the machine's, at most 8 GiB."""
+    try:
+        physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        physical = 16 * 2**30
+    return int(min(8 * 2**30, physical // 2))
+
+
+@dataclasses.dataclass(frozen=True)
+class RunEstimate:
+    """What a run will take, before it runs: ``samples`` logged, peak ``memory_bytes`` and
+    ``output_bytes`` on disk (the time series; figures are small)."""
+
+    samples: int
+    memory_bytes: int
+    output_bytes: int
+
+    def describe(self) -> str:
+        return (f"{self.samples:,} samples: about {_gb(self.memory_bytes)} of memory and "
+                f"{_gb(self.output_bytes)} of time series")
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.2g} GB" if n >= 1e8 else f"{n / 1e6:.2g} MB"
+
+
+# Peak memory per logged sample, in 8-byte values: the kernel's log, its column copy with
+# the derived signals, the noise and the metric temporaries (about 40 values), and the
+# reference with its temporaries while it is sampled (about 15 values per reference row:
+# one row per sample, or one per half integrator step in continuous mode). Measured on this
+# project's 2-core machine: 439 B/sample sampled, 1289 B/sample continuous (4 substeps),
+# over a 270 MB base; the constants below add about 20 % (tests/analysis/test_run_bounds.py).
+_SAMPLE_VALUES = 48
+_REF_ROW_VALUES = 18
+_BASE_MEMORY = 300 * 2**20          # the interpreter, numpy, numba and the compiled kernels
+_CSV_BYTES_PER_VALUE = 18.5         # a ".17g" number and its comma (17.4 measured)
+_PARQUET_BYTES_PER_VALUE = 8.5      # at most a float64 and its share of the metadata (4 measured)
+
+
+def estimate_run(scenario: Scenario) -> RunEstimate:
+    """:class:`RunEstimate` of ``scenario`` (from its duration, period, mode and outputs)."""
+    sim = scenario.simulation
+    samples = int(round(sim.duration_s / sim.control_period_s)) + 1
+    ref_rows = 2 * sim.substeps if sim.mode == "continuous" else 1
+    memory = 8 * samples * (_SAMPLE_VALUES + ref_rows * _REF_ROW_VALUES) + _BASE_MEMORY
+    signals = scenario.output.signals
+    columns = len(SIGNAL_UNITS) if signals == "all" else len(set(signals) | {"t"})
+    per_value = _CSV_BYTES_PER_VALUE + (_PARQUET_BYTES_PER_VALUE if scenario.output.parquet else 0.0)
+    return RunEstimate(samples, int(memory), int(samples * columns * per_value))
+
+
+def check_run_fits(scenario: Scenario, out_dir: Path | str) -> RunEstimate:
+    """Raise :class:`ValueError` (one line with the estimate) if ``scenario`` would need more
+    memory than :func:`max_run_memory_bytes` or more disk than is free where ``out_dir`` goes."""
+    est = estimate_run(scenario)
+    sim = scenario.simulation
+    limit = max_run_memory_bytes()
+    fix = "shorten simulation.duration_s or lengthen simulation.control_period_s"
+    if est.memory_bytes > limit:
+        raise ValueError(f"simulation.duration_s: {sim.duration_s:g} s at {sim.control_period_s:g} s per "
+                         f"sample is {est.describe()}, more than the limit of {_gb(limit)} of memory "
+                         f"(half this machine's, at most 8.6 GB); {fix}")
+    probe = Path(os.path.abspath(out_dir))
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        free = shutil.disk_usage(probe).free
+    except OSError:
+        return est
+    if est.output_bytes > free:
+        raise ValueError(f"simulation.duration_s: {sim.duration_s:g} s at {sim.control_period_s:g} s per "
+                         f"sample is {est.describe()}, more than the {_gb(free)} free where {out_dir} goes; "
+                         f"{fix}, keep fewer output.signals, or set output.parquet = false")
+    return est
+
+
 def run_scenario(scenario: Scenario, out_dir: Path | str, *, formats: tuple[str, ...] = ("png",),
-                 force: bool = False) -> tuple[SimResult, dict, dict, Target]:
+                 force: bool = False, progress=None) -> tuple[SimResult, dict, dict, Target]:
     """Simulate ``scenario`` and write the results directory ``out_dir``.
 
-    ``formats``: the file formats of the figures (``"png"``, ``"pdf"``). ``out_dir`` is
-    claimed before the simulation (:func:`ddmr.analysis.outputs.output_directory`: an
-    existing results directory is replaced only with ``force``). Returns (result,
-    metrics, metadata, the written target).
+    ``formats``: the file formats of the figures (``"png"``, ``"pdf"``). The run's needs
+    are checked first (:func:`check_run_fits`), then ``out_dir`` is claimed
+    (:func:`ddmr.analysis.outputs.output_directory`: an existing results directory is
+    replaced only with ``force``), all before the simulation. ``progress(stage, done,
+    total)`` is told how far each stage is (simulating, writing, drawing). Returns
+    (result, metrics, metadata, the written target).
     """
+    check_run_fits(scenario, out_dir)
     spec = build(scenario)
+    tick = progress or (lambda stage, done, total: None)
     with output_directory(out_dir, kind="run", force=force) as target:
         wall = time.perf_counter()
-        result = spec.simulate()
+        result = spec.simulate(progress=None if progress is None else
+                               (lambda done, total: tick("simulating (samples)", done, total)))
         wall = time.perf_counter() - wall
-        metrics, meta = write_run(target.tmp, scenario, result, wall_time_s=wall, formats=formats)
+        metrics, meta = write_run(target.tmp, scenario, result, wall_time_s=wall, formats=formats,
+                                  progress=tick)
     return result, metrics, meta, target
 
 
 def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_time_s: float,
-              formats: tuple[str, ...] = ("png",)) -> tuple[dict, dict]:
+              formats: tuple[str, ...] = ("png",), progress=None) -> tuple[dict, dict]:
     """Write the files of a results directory for ``result`` into the existing ``directory``
-    (scenario.toml, timeseries, metrics.json, figures/, metadata.json); returns (metrics, metadata)."""
+    (scenario.toml, timeseries, metrics.json, figures/, metadata.json); returns (metrics, metadata).
+
+    ``progress(stage, done, total)`` is told how far the writing and the drawing are."""
+    tick = progress or (lambda stage, done, total: None)
     metrics = run_metrics(result) if len(result.t_s) > 1 else {}
     meta = dict(ddmr_version=__version__, scenario=scenario.name, seed=scenario.simulation.seed,
                 status="ok" if result.ok else "diverged",
@@ -98,14 +208,16 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     tmp = Path(directory)
     (tmp / "scenario.toml").write_text(resolved_toml(scenario))
     files = ["scenario.toml"]
-    files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet)
+    files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet,
+                              progress=lambda done, total: tick("writing the time series (rows)", done, total))
     (tmp / "metrics.json").write_text(json.dumps(dict(status=meta["status"], **metrics), indent=2) + "\n")
     files.append("metrics.json")
     which = FIGURES if scenario.output.figures is True else (scenario.output.figures or [])
     if which and len(result.t_s) > 1:
         title = ", ".join(filter(None, [scenario.name, f"KBBC + {result.meta['controller'].name.upper()}"]))
         figs = run_figures(result, tmp / "figures", which, title=title, formats=formats,
-                           note=f"ddmr {__version__}. {MOTOR_ASSUMPTION_NOTE}")
+                           note=f"ddmr {__version__}. {MOTOR_ASSUMPTION_NOTE}",
+                           progress=lambda done, total: tick("drawing the figures", done, total))
         files += [f"figures/{p.name}" for p in figs]
     meta["files"] = files + ["metadata.json"]
     (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")

@@ -30,10 +30,11 @@ class RunSpec:
     disturbances: Disturbances
     sim_kwargs: dict
 
-    def simulate(self):
+    def simulate(self, progress=None):
+        """:func:`ddmr.simulate` of this run; ``progress(samples_done, samples_total)``."""
         from ..sim.engine import simulate
         return simulate(self.plant, self.controller, self.trajectory, nominal_plant=self.nominal_plant,
-                        disturbances=self.disturbances, **self.sim_kwargs)
+                        disturbances=self.disturbances, progress=progress, **self.sim_kwargs)
 
 
 def _guard(key: str, make):

@@ -34,6 +34,7 @@ from .result import SimResult, Status
 
 MODES = ("sampled", "continuous")
 MAX_SAMPLES = 10_000_000    # logged samples in one run: 25 signals x 8 bytes each, 2 GB
+_PROGRESS_SAMPLES = 100_000  # samples between two progress reports
 V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = 50.0, 500.0, 1000.0
 
 _LOG_LABELS = ("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u_L", "tau_R", "tau_L")
@@ -147,6 +148,21 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
     run that diverged returns ``-rows``: its last row holds only the time and the state
     that left the bounds.
     """
+    counts = np.zeros(2)
+    queue = np.zeros((delay + 1, 2))
+    return _run_segment(z, ref, ref_step, n_steps, 0, n_steps + 1, substeps, period, continuous, a, b, c,
+                        phases, phase_step, pn, cc, noise, cpr, delay, counts, queue, log)
+
+
+@jit
+def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous, a, b, c,
+                 phases, phase_step, pn, cc, noise, cpr, delay, counts, queue, log):
+    """Control samples ``k0 .. k1 - 1`` of :func:`_run_kernel` (rows ``k0 ..`` of ``log``).
+
+    ``z``, the encoder ``counts`` (2,) and the command ``queue`` (delay + 1, 2) carry the
+    run from one segment to the next. Returns ``k1`` when the segment ends before the run
+    does, else what :func:`_run_kernel` returns.
+    """
     h = period / substeps
     n_st = b.shape[0]
     nz = N_STATE + N_CTRL_STATE
@@ -156,11 +172,9 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
     info = np.empty(8)
     u = np.empty(2)
     meas = np.empty(N_STATE)
-    counts = np.zeros(2)
-    queue = np.zeros((delay + 1, 2))
     phase = 0
     pc = _phase_consts(phases[0])
-    for k in range(n_steps + 1):
+    for k in range(k0, min(k1, n_steps + 1)):
         while phase + 1 < phase_step.shape[0] and k >= phase_step[phase + 1]:
             phase += 1
             pc = _phase_consts(phases[phase])
@@ -201,7 +215,7 @@ def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c
             row[0] = (k + 1) * period
             row[6:13] = z[:7]
             return -(k + 2)
-    return n_steps + 1
+    return k1 if k1 <= n_steps else n_steps + 1
 
 
 def _check_positive(name, value):
@@ -213,7 +227,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
              duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 4,
              mode: str = "sampled", integrator: str = "rk4", payload: Payload | None = None,
              disturbances: Disturbances | None = None, initial_state=None,
-             nominal_plant: Plant | None = None) -> SimResult:
+             nominal_plant: Plant | None = None, progress=None) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -247,6 +261,9 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         ``plant.n_state`` values; default: at rest at the origin, heading 0.
     nominal_plant : Plant, optional
         The model the controller believes (default: ``plant``).
+    progress : callable, optional
+        ``progress(samples_done, samples_total)``, called every 100,000 samples or so
+        (the numbers are the same with or without it).
 
     Returns
     -------
@@ -315,9 +332,19 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     if run.noise_std.sum() > 0.0:
         draw_noise(run.noise_std, run.noise_seed, noise)
     wall = time.perf_counter()
-    rows = _run_kernel(z, ref, ref_step, n_steps, substeps, float(control_period_s), mode == "continuous",
-                       tab.a, tab.b, tab.c, run.phases, run.phase_steps, run.pn, run.cc, noise,
-                       int(dist.encoder_counts_per_rev or 0), min(int(dist.delay_samples), n_steps + 1), log)
+    delay = min(int(dist.delay_samples), n_steps + 1)
+    counts, queue = np.zeros(2), np.zeros((delay + 1, 2))
+    segment = n_steps + 1 if progress is None else max(1, _PROGRESS_SAMPLES)
+    k = 0
+    while True:
+        rows = _run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
+                            mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps, run.pn,
+                            run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
+        if progress is not None:
+            progress(abs(rows) if rows < 0 or rows > n_steps else rows, n_steps + 1)
+        if rows < 0 or rows > n_steps:
+            break
+        k = rows
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED
     log = log[:abs(rows)]
@@ -426,7 +453,7 @@ def _replay_kernel(t_in, u_in, pc_pre, pc_post, t_payload, h_max, a, b, out):
             if tb <= ta:
                 continue
             pc = pc_post if ta >= t_payload else pc_pre
-            n_sub = int(math.ceil((tb - ta) / h_max - 1e-9))
+            n_sub = max(1, int(math.ceil((tb - ta) / h_max - 1e-9)))   # >= 1: a very short interval too
             h = (tb - ta) / n_sub
             for _ in range(n_sub):
                 plant_step(s, u, pc, h, a, b, stages, tmp)
@@ -437,7 +464,7 @@ def _replay_kernel(t_in, u_in, pc_pre, pc_post, t_payload, h_max, a, b, out):
 
 
 def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
-           max_step_s: float = 2.5e-4, integrator: str = "rk4") -> np.ndarray:
+           max_step_s: float = 2.5e-4, integrator: str = "rk4", max_steps: int = 200_000_000) -> np.ndarray:
     """Drive the plant open-loop with given wheel inputs, from rest at the origin.
 
     Parameters
@@ -448,12 +475,18 @@ def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
         ``(u_R, u_L)`` [V] for DC motors or ``(τ_R, τ_L)`` [N m] for ideal torque.
     max_step_s : float
         Largest integrator step [s] (default 0.25 ms, see ``tests/sim``).
+    max_steps : int
+        Most integrator steps in all (default 2e8: 50,000 s of inputs at 0.25 ms, about 30 s
+        at the 6-8 million RK4 steps per second of one core); more raise ``ValueError``
+        before any work.
 
     Returns
     -------
     ndarray (n, plant.n_state)
         The state at each ``t_k`` (row 0 is the initial rest state). Raises
-        ``FloatingPointError`` naming the time if the state diverges.
+        ``FloatingPointError`` naming the time if the state diverges, ``ValueError`` for
+        inputs that are not finite, times that do not increase, or more than ``max_steps``
+        integrator steps.
 
     >>> x = replay(Plant(), [0.0, 1.0], [[6.0, 6.0], [0.0, 0.0]])
     >>> x.shape
@@ -465,8 +498,10 @@ def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
         raise ValueError(f"`t_s` (n,) and `inputs` (n, 2) must match, got {t.shape} and {u.shape}.")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(u))):
         raise ValueError("`t_s` and `inputs` must be finite.")
-    if t.shape[0] > 1 and np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0)) + 1
+    with np.errstate(over="ignore", invalid="ignore"):    # -1e308 to 1e308 spans inf: still increasing
+        back = np.diff(t) <= 0
+    if back.any():
+        k = int(np.argmax(back)) + 1
         raise ValueError(f"`t_s` must be strictly increasing; row {k} has t={t[k]} after {t[k - 1]}.")
     _check_positive("max_step_s", max_step_s)
     tab = get_integrator(integrator)
@@ -474,6 +509,17 @@ def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
         t_pay, post = math.inf, plant
     else:
         t_pay, post = payload.time_s, plant.with_payload(payload.mass_kg, payload.offset_m)
+    # the kernel's step count, counted first in floating point (an int would overflow)
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = np.diff(t)
+        steps = np.maximum(1.0, np.ceil(span / max_step_s - 1e-9)).sum() + (t[0] < t_pay < t[-1])
+        if steps > max_steps:
+            total = t[-1] - t[0]
+            raise ValueError(
+                f"the inputs span {total:.3g} s (t = {t[0]:.6g} to {t[-1]:.6g}): {steps:.3g} integrator steps "
+                f"of {1e3 * max_step_s:g} ms, more than the limit of {max_steps:.3g} "
+                f"({max_steps * max_step_s:,.0f} s of inputs; about {max_steps / 6.5e6:.0f} s of computing); "
+                "shorten the time span")
     out = np.full((t.shape[0], N_STATE), np.nan)
     rows = _replay_kernel(t, u, plant.consts(), post.consts(), float(t_pay), float(max_step_s),
                           tab.a, tab.b, out)

@@ -1,0 +1,108 @@
+"""`ddmr run` estimates what a run needs before it runs, refuses past its bounds, streams
+its time series to disk and reports its progress (issue 9, item 10)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ddmr.analysis import run as run_module
+from ddmr.analysis.run import check_run_fits, estimate_run, max_run_memory_bytes, run_scenario
+from ddmr.cli import main
+from ddmr.scenario import load_scenario
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "src" / "ddmr" / "scenarios" / "paper_nominal_pid.toml"
+
+
+def _scenario(*overrides):
+    return load_scenario(TEMPLATE, ["output.figures=false", *overrides])
+
+
+def _peak_rss_bytes(code: str) -> int:
+    """Peak resident memory of a fresh interpreter running ``code`` [bytes]."""
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    _, status, usage = os.wait4(proc.pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    return usage.ru_maxrss * 1024          # Linux reports kilobytes
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss in kB is Linux's")
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_the_memory_estimate_covers_the_measured_peak(tmp_path, mode):
+    overrides = ["simulation.duration_s=300", f"simulation.mode={mode!r}".replace("'", '"')]
+    est = estimate_run(_scenario(*overrides))
+    code = (f"from ddmr.analysis.run import run_scenario\nfrom ddmr.scenario import load_scenario\n"
+            f"s = load_scenario({str(TEMPLATE)!r}, {['output.figures=false', *overrides]!r})\n"
+            f"run_scenario(s, {str(tmp_path / 'out')!r})\n")
+    peak = _peak_rss_bytes(code)
+    assert est.samples == 300_001
+    # an estimate that is safe (never below what the run takes) and not wildly above it
+    assert peak <= est.memory_bytes <= 1.6 * peak, (peak, est)
+    written = sum(p.stat().st_size for p in (tmp_path / "out").glob("timeseries.*"))
+    assert written <= est.output_bytes <= 1.4 * written, (written, est)
+
+
+def test_a_run_beyond_the_memory_bound_is_one_line_and_writes_nothing(tmp_path, capsys):
+    # 2,000 s of the continuous paper run at 1 kHz, 4 substeps: 2 M samples, ~3 GB;
+    # pretend the machine allows only 1 GB
+    out = tmp_path / "res"
+    limit = 10**9
+    old = run_module.max_run_memory_bytes
+    run_module.max_run_memory_bytes = lambda: limit
+    try:
+        rc = main(["run", str(TEMPLATE), "--out", str(out), "--set", "simulation.duration_s=2000"])
+    finally:
+        run_module.max_run_memory_bytes = old
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"ddmr: error: {TEMPLATE}: simulation.duration_s: 2000 s at 0.001 s per sample is "
+                          "2,000,001 samples: about 3.")
+    assert "more than the limit of 1 GB of memory" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_memory_bound_is_half_the_machine_at_most_8_gib():
+    physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    assert max_run_memory_bytes() == min(8 * 2**30, physical // 2)
+    # the longest sampled run the scenario allows (10 M samples) fits 8 GiB
+    s = _scenario("simulation.duration_s=10000", 'simulation.mode="sampled"')
+    assert estimate_run(s).memory_bytes < 8 * 2**30
+
+
+def test_a_run_that_does_not_fit_on_the_disk_is_refused(tmp_path, monkeypatch):
+    import shutil
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=10**6))
+    with pytest.raises(ValueError, match=r"of time series, more than the 1 MB free where .* goes"):
+        check_run_fits(_scenario("simulation.duration_s=5"), tmp_path / "res")
+
+
+def test_progress_reaches_every_stage_and_changes_no_bit(tmp_path):
+    s = load_scenario(TEMPLATE, ["simulation.duration_s=250", 'simulation.mode="sampled"',
+                                 'output.figures=["path"]'])
+    seen = {}
+    run_scenario(s, tmp_path / "with", progress=lambda stage, done, total: seen.setdefault(stage, []).append(
+        (done, total)))
+    run_scenario(s, tmp_path / "without")
+    assert list(seen) == ["simulating (samples)", "writing the time series (rows)", "drawing the figures"]
+    assert seen["simulating (samples)"] == [(100_000, 250_001), (200_000, 250_001), (250_001, 250_001)]
+    assert seen["writing the time series (rows)"][-1] == (250_001, 250_001)
+    assert seen["drawing the figures"] == [(0, 1), (1, 1)]
+    for name in ("timeseries.csv", "timeseries.parquet", "metrics.json"):
+        assert (tmp_path / "with" / name).read_bytes() == (tmp_path / "without" / name).read_bytes()
+
+
+def test_the_streamed_csv_reads_back_every_float_exactly(tmp_path):
+    s = _scenario("simulation.duration_s=50", 'simulation.mode="sampled"', "disturbances.noise.x_m=0.01")
+    result, _, _, _ = run_scenario(s, tmp_path / "r")     # 50,001 rows: more than two blocks
+    header = (tmp_path / "r" / "timeseries.csv").read_text().split("\n", 1)[0].split(",")
+    table = np.loadtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", skiprows=1)
+    assert table.shape == (50_001, len(header))
+    for j, name in enumerate(header):
+        assert np.array_equal(table[:, j], result[name], equal_nan=True), name
+    meta = json.loads((tmp_path / "r" / "metadata.json").read_text())
+    assert meta["samples"] == 50_001 and meta["t_end_s"] == 50.0
