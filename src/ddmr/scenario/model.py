@@ -8,6 +8,7 @@ Units are in the key names (``_m``, ``_s``, ``_kg`` ...) or in the description.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
@@ -114,6 +115,15 @@ class WaypointsTrajectory(Section):
     file: str | None = Field(None, description="CSV file with columns x,y [m], relative to the scenario file")
     speed_m_s: Pos = Field(0.5, description="speed [m/s]")
 
+    @field_validator("points_m", mode="before")
+    @classmethod
+    def _pairs(cls, v):
+        if isinstance(v, list) and v and not all(isinstance(p, (list, tuple)) and len(p) == 2 for p in v):
+            bad = next(i for i, p in enumerate(v) if not (isinstance(p, (list, tuple)) and len(p) == 2))
+            raise ValueError(f"must be a list of [x, y] pairs, e.g. [[0.0, 0.0], [1.0, 1.0]]; "
+                             f"entry [{bad}] is {v[bad]!r}")
+        return v
+
     @field_validator("points_m")
     @classmethod
     def _enough_points(cls, v):
@@ -140,9 +150,26 @@ class WaypointsTrajectory(Section):
         return self
 
 
+_MAX_WAYPOINT_FILE_BYTES = 16 * 2**20
+_NUMBER = re.compile(r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)", re.IGNORECASE)
+
+
+def _csv_number(cell: str) -> float:
+    """A plain decimal number (``1``, ``-0.5``, ``2.5e-3``; ``inf``/``nan`` to be refused as
+    not finite); not Python's ``6_0``."""
+    cell = cell.strip()
+    if not _NUMBER.fullmatch(cell):
+        raise ValueError(cell)
+    return float(cell)
+
+
 def _read_waypoints(path: Path) -> list[tuple[float, float]]:
     try:
-        lines = [ln.strip() for ln in path.read_text().splitlines() if ln.strip()]
+        if path.is_file() and path.stat().st_size > _MAX_WAYPOINT_FILE_BYTES:
+            raise ValueError(f"waypoint file {path}: {path.stat().st_size:,} bytes is larger than the "
+                             f"limit ({_MAX_WAYPOINT_FILE_BYTES:,} bytes)")
+        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")
+        lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     except (FileNotFoundError, IsADirectoryError):
         raise ValueError(f"no such waypoint file: {path}") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -152,7 +179,7 @@ def _read_waypoints(path: Path) -> list[tuple[float, float]]:
     points = []
     for n, ln in enumerate(lines[1:], 2):
         try:
-            x, y = (float(c) for c in ln.split(","))
+            x, y = (_csv_number(c) for c in ln.split(","))
         except ValueError:
             raise ValueError(f"{path}: line {n}: expected two numbers x,y, got {ln!r}") from None
         if not (math.isfinite(x) and math.isfinite(y)):
