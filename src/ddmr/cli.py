@@ -20,7 +20,6 @@ from . import __version__
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 1
-_HEADERS = {"dc": ("t", "u_R", "u_L"), "torque": ("t", "tau_R", "tau_L")}
 
 
 class UserError(Exception):
@@ -33,78 +32,57 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parse_payload(text: str):
+    from ._numbers import plain_number
     from .model.params import Payload
     mass, sep, when = text.partition("@")
-    try:
-        if not sep:
-            raise ValueError
-        mass_kg, time_s = float(mass), float(when)
-    except ValueError:
-        raise UserError(f"--payload must look like KG@SECONDS (e.g. 1.0@5), got {text!r}") from None
-    if not (math.isfinite(mass_kg) and mass_kg >= 0):
-        raise UserError(f"--payload mass must be finite and >= 0 kg, got {mass!r}")
-    if not (math.isfinite(time_s) and time_s >= 0):
-        raise UserError(f"--payload time must be finite and >= 0 s, got {when!r}")
-    return Payload(mass_kg=mass_kg, time_s=time_s)
+    if not sep:
+        raise UserError(f"--payload must look like KG@SECONDS (e.g. 1.0@5), got {text!r}")
+    values = []
+    for name, part, unit in (("mass", mass, "kg"), ("time", when, "s")):
+        value = plain_number(part)
+        if value is None or value < 0:
+            raise UserError(f"--payload {name} must be a finite number >= 0 {unit} (plain decimal, as in 1.0@5), "
+                            f"got {part!r}")
+        values.append(value)
+    return Payload(mass_kg=values[0], time_s=values[1])
 
 
 def read_inputs_csv(path: Path, actuator: str):
-    """Read ``t,u_R,u_L`` (or ``t,tau_R,tau_L``) rows; ``UserError`` names the line and column."""
-    import numpy as np
+    """Read ``t,u_R,u_L`` (or ``t,tau_R,tau_L``) rows (:func:`ddmr.analysis.plant_io.read_inputs_csv`);
+    ``UserError`` names the file, line and column."""
+    from .analysis.plant_io import InputError
+    from .analysis.plant_io import read_inputs_csv as read
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise UserError(f"--inputs: no such file: {path}") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise UserError(f"--inputs: cannot read {path}: {exc.__class__.__name__}") from None
-    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1) if ln.strip()]
-    expected = _HEADERS[actuator]
-    if not lines:
-        raise UserError(f"{path}: empty file; expected the header {','.join(expected)}")
-    header = tuple(c.strip() for c in lines[0][1].split(","))
-    if header != expected:
-        raise UserError(f"{path}: line {lines[0][0]}: header must be {','.join(expected)} "
-                        f"for --actuator {actuator}, got {lines[0][1].strip()!r}")
-    if len(lines) < 2:
-        raise UserError(f"{path}: no data rows after the header")
-    rows = []
-    for n, ln in lines[1:]:
-        cells = [c.strip() for c in ln.split(",")]
-        if len(cells) != 3:
-            raise UserError(f"{path}: line {n}: expected 3 values ({','.join(expected)}), got {len(cells)}")
-        values = []
-        for name, cell in zip(expected, cells):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise UserError(f"{path}: line {n}, column {name}: not a number: {cell!r}") from None
-            if not math.isfinite(value):
-                raise UserError(f"{path}: line {n}, column {name}: must be finite, got {cell!r}")
-            values.append(value)
-        if rows and values[0] <= rows[-1][0]:
-            raise UserError(f"{path}: line {n}: time must increase, got t={cells[0]} after t={rows[-1][0]!r}")
-        rows.append(values)
-    arr = np.array(rows)
-    return arr[:, 0], arr[:, 1:]
+        return read(path, actuator)
+    except InputError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _cmd_plant(args) -> int:
+    from .analysis import plant_io
+    from .analysis.outputs import check_output_file, output_file, said
     from .model.plant import DCMotors, IdealTorque, Plant
     from .sim.engine import replay
-    from .analysis.outputs import check_output_file, output_file, said
     check_output_file(args.out, force=args.force, inputs=[args.inputs])
-    t, u = read_inputs_csv(Path(args.inputs), args.actuator)
     payload = _parse_payload(args.payload) if args.payload else None
+    t, u = read_inputs_csv(Path(args.inputs), args.actuator)
     plant = Plant(actuator=DCMotors() if args.actuator == "dc" else IdealTorque())
     try:
         states = replay(plant, t, u, payload=payload)
     except FloatingPointError as exc:
-        print(f"ddmr: error: {exc}", file=sys.stderr)
+        print(f"ddmr: error: {args.inputs}: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
-    lines = [",".join(("t",) + plant.state_labels)]
-    lines += [",".join(format(v, ".17g") for v in (ti, *row)) for ti, row in zip(t, states)]
+    except ValueError as exc:                    # too many integrator steps
+        raise UserError(f"{args.inputs}: {exc}") from None
+    count, largest, first = plant_io.clipped(u, plant.input_limit)
     with output_file(args.out, force=args.force, inputs=[args.inputs]) as target:
-        target.tmp.write_text("\n".join(lines) + "\n")
+        plant_io.write_states_csv(target.tmp, t, plant.state_labels, states)
+    if count:
+        unit = plant_io.UNITS[args.actuator]
+        what = "supply" if args.actuator == "dc" else "torque limit"
+        print(f"ddmr: warning: {args.inputs}: {count} of {len(t)} rows ask for more than the ±{plant.input_limit:g} "
+              f"{unit} {what} (the first at t = {t[first]:g} s, the largest |input| {largest:.3g} {unit}); "
+              f"the model clips them to ±{plant.input_limit:g} {unit}", file=sys.stderr)
     print(f"{said(target)} ({len(t)} rows)")
     return 0
 
@@ -125,6 +103,10 @@ def _cmd_validate(args) -> int:
     failed = 0
     for name in args.files:
         try:
+            sweep = _validate_sweep(name)
+            if sweep is not None:
+                print(f"{name}: ok (a sweep: {sweep})")
+                continue
             load_scenario(name)
         except ScenarioError as exc:
             failed += 1
@@ -135,9 +117,26 @@ def _cmd_validate(args) -> int:
     return EXIT_USAGE if failed else 0
 
 
+def _validate_sweep(name: str) -> str | None:
+    """If ``name`` is a sweep file, check it all (draws included) and return its size;
+    ``None`` for a file that is not a sweep (or cannot be read: the scenario check says why)."""
+    from .scenario import ScenarioError, read_toml
+    from .sweep.check import is_sweep_document, load_checked
+    try:
+        data = read_toml(name)
+    except ScenarioError:
+        return None
+    if not is_sweep_document(data):
+        return None
+    from .analysis.sweep_report import DEFAULT_CHUNK_SIZE
+    checked = load_checked(name, chunk_size=DEFAULT_CHUNK_SIZE, data=data)
+    _check_draws(checked)
+    return checked.estimate.summary()
+
+
 def _cmd_run(args) -> int:
     from .analysis.outputs import said
-    from .analysis.run import run_scenario, summary_table
+    from .analysis.run import check_run_fits, run_scenario, summary_table
     from .scenario import ScenarioError, load_scenario
     try:
         scenario = load_scenario(args.file, args.set)
@@ -145,13 +144,42 @@ def _cmd_run(args) -> int:
         raise UserError("\n".join(exc.problems)) from None
     formats = _formats(args.format)
     out = Path(args.out) if args.out else _default_run_dir(scenario.name, Path(args.file), args.force)
-    _, metrics, meta, target = run_scenario(scenario, out, formats=formats, force=args.force)
+    try:
+        estimate = check_run_fits(scenario, out)
+    except ValueError as exc:
+        raise UserError(f"{args.file}: {exc}") from None
+    with _stage_progress(estimate.samples >= _PROGRESS_FROM_SAMPLES) as progress:
+        _, metrics, meta, target = run_scenario(scenario, out, formats=formats, force=args.force,
+                                                progress=progress)
     print(summary_table(metrics, meta))
     print(f"\n{said(target)}/")
     if meta["status"] != "ok":
         print(f"ddmr: error: {args.file}: {meta['reason']}", file=sys.stderr)
         return EXIT_DIVERGED
     return 0
+
+
+_PROGRESS_FROM_SAMPLES = 300_000     # a run this long takes a few seconds to simulate and write
+
+
+@contextlib.contextmanager
+def _stage_progress(show: bool):
+    """A rich progress bar on stderr (when it is a terminal) for ``progress(stage, done, total)``."""
+    from rich.console import Console
+    console = Console(stderr=True)
+    if not (show and console.is_terminal):
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), console=console, transient=True) as bar:
+        tasks = {}
+
+        def progress(stage, done, total):
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done)
+        yield progress
 
 
 def _default_run_dir(name: str, scenario_file: Path, force: bool) -> Path:
@@ -174,10 +202,10 @@ def _cmd_schema(args) -> int:
 
 def _cmd_sweep(args) -> int:
     from .analysis import sweep_report
+    from .analysis.outputs import free_bytes, said
     from .scenario import ScenarioError
-    from .sweep import load_sweep
-    directory = Path(args.resume or args.out or "")
-    if args.chunk_size < 1:
+    from .sweep.check import load_checked
+    if args.chunk_size is not None and args.chunk_size < 1:
         raise UserError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     if args.engine == "dask":
         if not args.scheduler:
@@ -186,40 +214,69 @@ def _cmd_sweep(args) -> int:
             import dask.distributed  # noqa: F401
         except ImportError:
             raise UserError("--engine dask needs Dask: pip install 'ddmr[dask]'") from None
+    if args.resume and args.out:
+        raise UserError("give SWEEP.toml --out DIR (a new sweep) or --resume DIR (an interrupted one), not both")
+    if not args.resume and (args.file is None or args.out is None):
+        raise UserError("give SWEEP.toml and --out DIR, or --resume DIR")
+    if args.resume and args.force:
+        raise UserError("--force replaces a directory with a new sweep (--out); --resume keeps what is done")
+    target = None
     try:
         if args.resume:
-            if not (directory / "sweep.toml").exists():
-                raise UserError(f"--resume {directory}: not a sweep directory (no sweep.toml)")
-            sweep, base = load_sweep(directory / "sweep.toml")
+            state = sweep_report.open_sweep(args.resume, chunk_size=args.chunk_size, sweep_file=args.file)
+            for note in state.notes:
+                print(f"ddmr: warning: {note}", file=sys.stderr)
         else:
-            if args.file is None or args.out is None:
-                raise UserError("give SWEEP.toml and --out DIR, or --resume DIR")
-            sweep, base = load_sweep(args.file)
-            if directory.exists():
-                raise UserError(f"--out {directory} exists; use --resume {directory} to finish it")
-            sweep_report.prepare(directory, sweep, base)
+            chunk_size = args.chunk_size or sweep_report.DEFAULT_CHUNK_SIZE
+            sweep_report.check_new_out(args.out, force=args.force)
+            checked = load_checked(args.file, chunk_size=chunk_size, free_bytes=free_bytes(args.out))
+            state, target = sweep_report.prepare(args.out, checked.sweep, checked.resolved, chunk_size=chunk_size,
+                                                 force=args.force, check=lambda: _check_draws(checked),
+                                                 columns=checked.columns)
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
-    total, left = sweep_report.counts(directory, sweep, args.chunk_size)
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-    start = time.perf_counter()
-    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  "[cyan]{task.fields[rate]} runs/s", TimeRemainingColumn()) as bar:
-        task = bar.add_task("sweep", total=total, completed=total - left, rate="-")
-        done = [0]
+    except sweep_report.SweepError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        total, left = state.counts()
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+        start = time.perf_counter()
+        with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                      "[cyan]{task.fields[rate]} runs/s", TimeRemainingColumn()) as bar:
+            task = bar.add_task("sweep", total=total, completed=total - left, rate="-")
+            done = [0]
 
-        def tick(n):
-            done[0] += n
-            bar.update(task, advance=n, rate=f"{done[0] / (time.perf_counter() - start):.0f}")
+            def tick(n):
+                done[0] += n
+                bar.update(task, advance=n, rate=f"{done[0] / (time.perf_counter() - start):.0f}")
+            try:
+                computed = sweep_report.compute(state, progress=tick,
+                                                scheduler=args.scheduler if args.engine == "dask" else None)
+            except ScenarioError as exc:   # cannot happen for a checked sweep; one line each if it does
+                raise UserError("\n".join(exc.problems)) from None
         try:
-            computed = sweep_report.compute(directory, sweep, base, chunk_size=args.chunk_size, progress=tick,
-                                            scheduler=args.scheduler if args.engine == "dask" else None)
-        except ScenarioError as exc:   # a drawn value the scenario cannot take
-            raise UserError("\n".join(exc.problems)) from None
-    summary = sweep_report.assemble(directory, sweep)
+            summary = sweep_report.assemble(state)
+        except sweep_report.SweepError as exc:
+            raise UserError(str(exc)) from None
+    finally:
+        state.close()
     print(sweep_report.summary_table(summary))
-    print(f"\n{computed} runs simulated in {time.perf_counter() - start:.1f} s; wrote {directory}/")
+    wrote = said(target) if target is not None else f"wrote {state.shown}"
+    print(f"\n{computed} runs simulated in {time.perf_counter() - start:.1f} s; {wrote}/")
     return 0
+
+
+def _check_draws(checked) -> None:
+    """Every draw of a sweep, checked, with a progress bar when that takes a while."""
+    n = checked.sweep.draws * len(checked.sweep.controllers)
+    if n < 20_000 or not sys.stdout.isatty():
+        checked.check_draws(parallel=True)
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), transient=True) as bar:
+        task = bar.add_task("checking the draws", total=None)
+        checked.check_draws(progress=lambda k, total: bar.update(task, advance=k, total=total), parallel=True)
 
 
 def _formats(text: str) -> tuple[str, ...]:
@@ -285,6 +342,11 @@ def _cmd_animate(args) -> int:
         except ImportError:
             raise UserError("--out .mp4 needs imageio-ffmpeg: pip install 'ddmr[video]' (or write a .gif)") from None
     results = _load_results(args.dirs)
+    from .analysis.animate import check_frames
+    try:
+        check_frames(max(r.t_end_s for r in results.runs), args.fps, args.speed)
+    except ValueError as exc:
+        raise UserError(f"--fps {args.fps} --speed {args.speed:g}: {exc}") from None
     anim = Animation(results.runs, fps=args.fps, speed=args.speed, title=args.title)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
     start = time.perf_counter()
@@ -322,9 +384,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plant", help="replay wheel inputs from a CSV through the robot model",
                        description="Replay wheel inputs through the model (Table A1 robot; motor "
                                    "parameters are the SPEC's ASSUMED defaults). Each input row is "
-                                   "held until the next row's time; the robot starts at rest at (0, 0, 0).")
+                                   "held until the next row's time (the last row's time ends the replay); "
+                                   "the robot starts at rest at (0, 0, 0) at the first row's time (t need not "
+                                   "start at 0; --payload's time is on the same clock). Inputs beyond the "
+                                   "supply (or torque limit) are clipped to it, with a warning. Limits: "
+                                   "64 MiB of inputs, 2e8 integrator steps of 0.25 ms (50,000 s of inputs, "
+                                   "about half a minute).")
     p.add_argument("--inputs", required=True, metavar="IN.csv",
-                   help="header t,u_R,u_L (volts, dc) or t,tau_R,tau_L (N m, torque)")
+                   help="header t,u_R,u_L (volts, dc) or t,tau_R,tau_L (N m, torque), then at least 2 rows "
+                        "of plain decimal numbers with t [s] increasing; UTF-8, any line ends")
     p.add_argument("--out", required=True, metavar="OUT.csv",
                    help="one row per input row: t,x,y,theta,v,omega[,i_R,i_L] (SI units)")
     p.add_argument("--actuator", choices=("dc", "torque"), default="dc", help="actuator model (default dc)")
@@ -353,7 +421,9 @@ def build_parser() -> argparse.ArgumentParser:
     an = sub.add_parser("animate", help="a GIF or MP4 of the robots driving their runs",
                         description="Animate one or more runs overlaid (result directories of `ddmr run`, or "
                                     "a `ddmr reproduce` directory): robot to scale, reference point, trail, "
-                                    "clock, payload once it lands. Frame k shows t = k*speed/fps.")
+                                    "clock, payload once it lands; a diverged run up to its divergence, marked. "
+                                    "Frame k shows t = k*speed/fps; at most 20,000 frames (about 17 min to "
+                                    "render), checked before any work.")
     an.add_argument("dirs", nargs="+", metavar="RESULTS_DIR")
     an.add_argument("--out", default="animation.gif", metavar="FILE.gif|FILE.mp4",
                     help="default ./animation.gif; .mp4 needs pip install 'ddmr[video]'")
@@ -385,9 +455,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "batch engine; completed chunks are kept, so an interrupted sweep "
                                    "finishes with --resume DIR.")
     w.add_argument("file", nargs="?", metavar="SWEEP.toml")
-    w.add_argument("--out", metavar="DIR", help="results directory (must not exist)")
-    w.add_argument("--resume", metavar="DIR", help="finish an interrupted sweep in DIR")
-    w.add_argument("--chunk-size", type=int, default=256, metavar="N", help="runs per chunk (default 256)")
+    w.add_argument("--out", metavar="DIR", help="results directory, new or empty")
+    w.add_argument("--resume", metavar="DIR", help="finish an interrupted sweep in DIR (checked first)")
+    w.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help="runs per chunk (default 256; a resumed sweep keeps the one it started with)")
+    _add_force_option(w, "an earlier sweep in DIR with a new one (only if it holds nothing but ddmr's files)")
     w.add_argument("--engine", choices=("local", "dask"), default="local",
                    help="local: the batch engine on this machine's cores (default); dask: chunks "
                         "sent to a Dask cluster")
@@ -411,9 +483,11 @@ def main(argv: list[str] | None = None) -> int:
         from .analysis.outputs import OutputError
         try:
             args = build_parser().parse_args(argv)
-            return args.func(args)
+            status = args.func(args)
         except OutputError as exc:
             raise UserError(str(exc)) from None
+        sys.stdout.flush()                      # a closed pipe shows here, not at exit
+        return status
     except UserError as exc:
         for line in str(exc).splitlines():      # one line per problem
             print(f"ddmr: error: {line}", file=sys.stderr)

@@ -241,3 +241,37 @@ def test_field_errors_do_not_hide_other_problems(tmp_path, text, hidden):
     problems = problems_of(path)
     assert any("robot.chassis_mass_kg" in line for line in problems)
     assert any(hidden in line for line in problems), problems
+
+
+# ---------------------------------------------------------------- limits on input files
+
+def test_a_file_larger_than_the_limit_is_one_line_before_it_is_read(tmp_path, monkeypatch):
+    from ddmr.scenario import load
+    monkeypatch.setattr(load, "MAX_INPUT_BYTES", 1000)
+    big = tmp_path / "big.toml"
+    big.write_text("# padding\n" * 200)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(big)
+    assert info.value.problems == [f"{big}: 2,000 bytes is larger than the limit for an input file (1,000 bytes)"]
+
+
+def test_nesting_at_the_limit_is_read_and_beyond_it_refused(tmp_path):
+    from ddmr.scenario.load import MAX_NESTING, nesting_depth, read_toml
+    ok, deep = tmp_path / "ok.toml", tmp_path / "deep.toml"
+    # the document itself is the first level, each array one more
+    ok.write_text("x = " + "[" * (MAX_NESTING - 1) + "]" * (MAX_NESTING - 1) + "\n")
+    deep.write_text("x = " + "[" * MAX_NESTING + "]" * MAX_NESTING + "\n")
+    assert nesting_depth(read_toml(ok)) == MAX_NESTING
+    with pytest.raises(ScenarioError, match=f"nested more than {MAX_NESTING} levels deep"):
+        read_toml(deep)
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path, template):
+    plain = template.read_text()
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.encode("utf-8"))
+    assert load_scenario(bom) == load_scenario(template)
+    csv = tmp_path / "path.csv"
+    csv.write_bytes(b"\xef\xbb\xbfx,y\n0,0\n1,1\n")
+    (tmp_path / "wp.toml").write_text('[trajectory]\nkind = "waypoints"\nfile = "path.csv"\n')
+    assert load_scenario(tmp_path / "wp.toml").trajectory.points_m == [(0.0, 0.0), (1.0, 1.0)]

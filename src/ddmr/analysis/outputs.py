@@ -362,6 +362,17 @@ def atomic_file(path: Path | str, write) -> None:
         raise
 
 
+def free_bytes(path: Path | str) -> int | None:
+    """Free bytes on the file system where ``path`` is or would be created (``None``: unknown)."""
+    probe = Path(os.path.abspath(path))
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        return shutil.disk_usage(probe).free
+    except OSError:
+        return None
+
+
 def said(target: Target) -> str:
     """``"wrote PATH"`` or ``"replaced PATH"``, for the command's last line."""
     verb = "replaced" if target.replaced else "wrote"

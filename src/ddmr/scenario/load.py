@@ -10,6 +10,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from .keys import EXAMPLES, KeyPathError, format_key, parse_key, related, set_key
 from .model import TRAJECTORY_KINDS, Scenario
 
 
@@ -86,33 +87,98 @@ def _describe(err: dict) -> str:
     return text
 
 
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """``key.path=value`` with a TOML value (``1.5``, ``"pid"``, ``[0, 1]``, ``true``);
-    a bare word is taken as a string."""
+def _lines(errors: list[dict]) -> list[str]:
+    """One line per problem: the required keys missing from one table are one problem."""
+    out, missing = [], {}
+    for err in errors:
+        loc = _loc(err["loc"])[0]
+        if err["type"] == "missing" and "." in loc:
+            parent, key = loc.rsplit(".", 1)
+            if parent not in missing:
+                missing[parent] = []
+                out.append(("missing", parent))
+            missing[parent].append(key)
+        else:
+            out.append(("line", _describe(err)))
+    return [item if kind == "line" else f"{item}.{missing[item][0]}: required key missing"
+            if len(missing[item]) == 1 else f"{item}: required keys missing: {', '.join(missing[item])}"
+            for kind, item in out]
+
+
+def _override_label(text: str) -> str:
+    return f"--set {text}" if text and text.strip() == text else f"--set {text!r}"
+
+
+def parse_override(text: str) -> tuple[tuple, Any]:
+    """``KEY=VALUE``: a key path (:mod:`ddmr.scenario.keys`, e.g. ``controller.pid.kp`` or
+    ``disturbances.payload[0].mass_kg``) and a TOML value (``1.5``, ``"pid"``, ``[0, 1]``,
+    ``true``); a bare word is taken as a string. Returns the parsed path and the value."""
     key, sep, raw = text.partition("=")
     key = key.strip()
-    if not sep or not key or any(not p for p in key.split(".")):
-        raise ScenarioError([f"--set {text!r}: expected key.path=value"])
+    if not sep or not key:
+        raise ScenarioError([f"{_override_label(text)}: expected KEY=VALUE ({EXAMPLES})"])
+    try:
+        parts = parse_key(key)
+    except KeyPathError as exc:
+        raise ScenarioError([f"{_override_label(text)}: {exc}"]) from None
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
-    return key.split("."), value
+    return parts, value
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """A copy of ``data`` with each ``key.path=value`` set (tables created as needed)."""
-    data = copy.deepcopy(data)
+    """A copy of ``data`` with each ``KEY=VALUE`` of ``overrides`` set, in order.
+
+    The grammar and its rules are those of sweep keys (:mod:`ddmr.scenario.keys`): tables
+    are created as needed; an index addresses an entry that exists, in the document or,
+    for a list the document lacks, in the defaults (``simulation.initial_pose[2]=0.5``
+    works without an ``initial_pose``); a ``[trajectory]`` that an override creates is the
+    default trajectory (``kind = "sine_then_line"``) unless the override sets ``kind``.
+
+    A problem an override causes (a wrong value or type, an unknown key) is raised here,
+    labelled ``--set KEY=VALUE: ...``; the file's own problems are left to the validation.
+    """
+    if not overrides:
+        return copy.deepcopy(data)
+    defaults = Scenario().model_dump(mode="json", exclude_none=True)
+    new = copy.deepcopy(data)
+    keys = []
     for text in overrides:
-        path, value = parse_override(text)
-        node = data
-        for i, part in enumerate(path[:-1]):
-            nxt = node.setdefault(part, {})
-            if not isinstance(nxt, dict):
-                raise ScenarioError([f"--set {text!r}: {'.'.join(path[:i + 1])} is not a table"])
-            node = nxt
-        node[path[-1]] = value
-    return data
+        parts, value = parse_override(text)
+        keys.append((format_key(parts), text))
+        try:
+            set_key(new, parts, value, defaults=defaults)
+        except KeyPathError as exc:
+            raise ScenarioError([f"{_override_label(text)}: {exc}"]) from None
+    trajectory = new.get("trajectory")
+    if (isinstance(trajectory, dict) and "kind" not in trajectory
+            and not isinstance(data.get("trajectory"), dict)):
+        trajectory["kind"] = defaults["trajectory"]["kind"]
+
+    def problems(doc) -> list[str]:
+        mark = "\0"
+        try:
+            validate_data(doc, source=mark)
+        except ScenarioError as exc:
+            return [p[len(mark) + 2:] for p in exc.problems if p.startswith(mark + ": ")]
+        return []
+
+    before, caused = set(problems(data)), []
+    for problem in problems(new):
+        loc = problem.split(": ", 1)[0]
+        # a waypoint file is found relative to the scenario file, which is not known here
+        if problem in before or loc == "trajectory.file":
+            continue
+        texts = [text for key, text in keys if related(loc, key)]
+        if texts:
+            if loc.startswith("trajectory.") and "unknown key" in problem and isinstance(trajectory, dict):
+                problem += f"; trajectory.kind is {trajectory.get('kind')!r}"
+            caused.append(f"{_override_label(texts[-1])}: {problem}")
+    if caused:
+        raise ScenarioError(caused)
+    return new
 
 
 def _key_path(loc: tuple) -> list:
@@ -173,11 +239,11 @@ def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path 
         try:
             scenario = Scenario.model_validate(doc, context={"base_dir": str(base_dir)})
         except ValidationError as exc:
+            # an error at, below or above a location already reported is the same problem again
             errors = [e for e in _collapse_unions(exc.errors())
-                      if not any(_loc(e["loc"])[0] == p or _loc(e["loc"])[0].startswith((p + ".", p + "["))
-                                 for p in seen)]
+                      if not any(related(_loc(e["loc"])[0], p) for p in seen)]
             seen |= {_loc(e["loc"])[0] for e in exc.errors()}
-            problems += [f"{source}: {_describe(e)}" for e in errors]
+            problems += [f"{source}: {line}" for line in _lines(errors)]
             doc, removed = _without(doc, [e["loc"] for e in exc.errors()])
             if not removed:
                 break
@@ -192,22 +258,59 @@ def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path 
     raise ScenarioError(list(dict.fromkeys(problems)))
 
 
+#: Input files larger than this are refused before they are read [bytes].
+MAX_INPUT_BYTES = 16 * 2**20
+#: Tables and arrays nested deeper than this are refused (a scenario needs 4).
+MAX_NESTING = 32
+
+
+def nesting_depth(node) -> int:
+    """How deeply dicts and lists nest in a parsed document (a scalar is 0), without recursion."""
+    depth, stack = 0, [(node, 1)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, dict):
+            item = list(item.values())
+        if isinstance(item, list):
+            depth = max(depth, level)
+            if level <= MAX_NESTING:          # deeper than the limit: no need to look further
+                stack.extend((v, level + 1) for v in item if isinstance(v, (dict, list)))
+    return depth
+
+
 def read_toml(path: Path | str) -> dict:
+    """Parse a TOML file; ``ScenarioError`` (one line naming the file) for anything that is
+    not a UTF-8 TOML document of at most :data:`MAX_INPUT_BYTES` bytes nested at most
+    :data:`MAX_NESTING` levels."""
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        size = path.stat().st_size
+        if size > MAX_INPUT_BYTES and path.is_file():
+            raise ScenarioError([f"{path}: {size:,} bytes is larger than the limit for an input file "
+                                 f"({MAX_INPUT_BYTES:,} bytes)"])
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_INPUT_BYTES + 1)
+        if len(raw) > MAX_INPUT_BYTES:        # a pipe or a file that grew
+            raise ScenarioError([f"{path}: larger than the limit for an input file ({MAX_INPUT_BYTES:,} bytes)"])
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError([f"{path}: no such file"]) from None
     except IsADirectoryError:
         raise ScenarioError([f"{path}: is a directory, not a scenario file"]) from None
-    except UnicodeDecodeError:
-        raise ScenarioError([f"{path}: not UTF-8 text"]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([f"{path}: not UTF-8 text (byte {exc.start})"]) from None
     except OSError as exc:
         raise ScenarioError([f"{path}: cannot read: {exc.strerror or exc.__class__.__name__}"]) from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"{path}: TOML syntax error: {exc}"]) from None
+    except RecursionError:
+        data = None
+    if data is None or nesting_depth(data) > MAX_NESTING:
+        raise ScenarioError([f"{path}: tables or arrays nested more than {MAX_NESTING} levels deep; "
+                             "a scenario or sweep file needs far fewer"])
+    return data
 
 
 def load_scenario(path: Path | str, overrides: list[str] | None = None) -> Scenario:

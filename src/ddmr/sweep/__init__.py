@@ -1,6 +1,6 @@
-"""Sweeps over scenarios (issue 4, in progress): the file format and the draws."""
+"""Sweeps over scenarios: the file format, the draws, checking and running them."""
 
-from .run import run_specs, run_sweep
-from .spec import Sweep, draw, load_sweep, set_path
+from .run import run_sweep
+from .spec import Column, Sweep, draw, draw_columns, load_sweep, parse_sweep, set_path
 
-__all__ = ["Sweep", "draw", "load_sweep", "run_specs", "run_sweep", "set_path"]
+__all__ = ["Column", "Sweep", "draw", "draw_columns", "load_sweep", "parse_sweep", "run_sweep", "set_path"]
