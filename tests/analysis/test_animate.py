@@ -136,3 +136,100 @@ def test_mp4_without_imageio_ffmpeg_names_the_fix(short_runs, tmp_path, monkeypa
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "pip install 'ddmr[video]'" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_gif_is_written_while_it_renders_and_decodes_as_pillows_own(short_runs, tmp_path):
+    # Pillow's save(save_all=True) keeps every frame until the end (0.5 MB each: 20,000 frames
+    # would be 10 GB); the GIF must instead grow on disk frame by frame.
+    from PIL import Image as PILImage
+    runs = load_results(short_runs).runs
+    anim = Animation(runs, fps=10, speed=1.0)
+    partial = tmp_path / ".clip.gif.partial"
+    sizes = []
+    write_animation(anim, tmp_path / "clip.gif", progress=lambda n: sizes.append(partial.stat().st_size))
+    assert len(sizes) == len(anim) == 31
+    assert all(b > a for a, b in zip(sizes[2:], sizes[3:]))      # past the write buffer: every frame
+    assert sizes[len(sizes) // 2] < 0.7 * (tmp_path / "clip.gif").stat().st_size
+    # the same pictures as Pillow's writer gives for the same palette-mapped frames
+    probe = np.concatenate([anim.frame(float(anim.times[-1])), anim.frame(float(anim.times[0]))])
+    palette = PILImage.fromarray(probe).quantize(colors=255, method=PILImage.Quantize.MEDIANCUT)
+    frames = [PILImage.fromarray(f).quantize(palette=palette, dither=PILImage.Dither.NONE) for f in anim.frames()]
+    frames[0].save(tmp_path / "ref.gif", save_all=True, append_images=frames[1:], loop=0, duration=100,
+                   optimize=False, disposal=1)
+    with Image.open(tmp_path / "clip.gif") as ours, Image.open(tmp_path / "ref.gif") as ref:
+        assert ours.n_frames == ref.n_frames == 31 and ours.info["loop"] == 0 and ours.info["duration"] == 100
+        for k in range(ours.n_frames):
+            ours.seek(k)
+            ref.seek(k)
+            assert np.array_equal(np.asarray(ours.convert("RGB")), np.asarray(ref.convert("RGB"))), k
+
+
+def test_gif_decodes_in_ffmpeg_too(short_runs, tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    out = write_animation(Animation(load_results(short_runs).runs, fps=5, speed=1.5), tmp_path / "clip.gif")
+    reader = imageio_ffmpeg.read_frames(str(out))
+    next(reader)
+    frames = [np.frombuffer(f, np.uint8).reshape(540, 960, 3) for f in reader]
+    with Image.open(out) as im:
+        im.seek(im.n_frames - 1)
+        assert len(frames) == im.n_frames == 11
+        assert np.array_equal(frames[-1], np.asarray(im.convert("RGB")))
+
+
+def test_too_many_frames_are_refused_before_any_work(short_runs, tmp_path, capsys):
+    from ddmr.analysis.animate import MAX_FRAMES, SECONDS_PER_FRAME, check_frames
+    assert MAX_FRAMES == 20_000 and SECONDS_PER_FRAME == 0.05
+    runs = load_results(short_runs).runs
+    with pytest.raises(ValueError, match=r"3 s of runs make 3e\+08 frames \(about 174 days to render\), more than "
+                                         r"the limit of 20,000 \(about 16.7 min\)"):
+        Animation(runs, fps=100_000, speed=0.001)              # 3e8 frames: not even their times are made
+    assert check_frames(19_999.0, 1, 1.0) == 20_000               # the limit itself is allowed
+    with pytest.raises(ValueError, match="make 2e\\+04 frames"):
+        check_frames(20_000.0, 1, 1.0)
+    out = tmp_path / "a.gif"
+    assert main(["animate", *map(str, short_runs), "--out", str(out), "--fps", "100000", "--speed", "0.001"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("ddmr: error: --fps 100000 --speed 0.001: 3 s of runs make 3e+08 frames (about 174 days to "
+                   "render), more than the limit of 20,000 (about 16.7 min); lower fps or raise speed: fps/speed at "
+                   "most 6667 for these runs\n")
+    assert list(tmp_path.iterdir()) == []
+    assert main(["animate", str(short_runs[0]), "--out", str(out), "--speed", "1e-300"]) == 2
+    assert "make 6e+301 frames (about " in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command, name", [("animate", "a.gif"), ("report", "r.html")])
+def test_unwritable_outputs_are_refused_before_reading_anything(tmp_path, capsys, monkeypatch, command, name):
+    import os
+    (tmp_path / "afile.txt").write_text("x")
+    missing = str(tmp_path / "no-such-run")            # had it been read first, the error would name it
+    assert main([command, missing, "--out", str(tmp_path / "afile.txt" / name)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{tmp_path / 'afile.txt'} is a file, not a directory" in err
+    # a read-only directory, as a user who is not root sees it (the tests may run as root)
+    (tmp_path / "ro").mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, m, **kw: False if str(p) == str(tmp_path / "ro") else real(p, m, **kw))
+    assert main([command, missing, "--out", str(tmp_path / "ro" / name)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot write in {tmp_path / 'ro'}: permission denied" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile.txt", "ro"] and not any((tmp_path / "ro").iterdir())
+
+
+@pytest.mark.skipif(__import__("os").geteuid() == 0, reason="root may write in a read-only directory")
+@pytest.mark.parametrize("command, name", [("animate", "a.gif"), ("report", "r.html")])
+def test_read_only_directory(short_runs, tmp_path, capsys, command, name):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        assert main([command, str(short_runs[0]), "--out", str(ro / name)]) == 2
+    finally:
+        ro.chmod(0o755)
+    assert "permission denied" in capsys.readouterr().err and not any(ro.iterdir())
+
+
+def test_help_states_the_frame_limit():
+    from ddmr.analysis.animate import MAX_FRAMES, SECONDS_PER_FRAME
+    from ddmr.cli import build_parser
+    text = " ".join(build_parser()._subparsers._group_actions[0].choices["animate"].format_help().split())
+    assert f"at most {MAX_FRAMES:,} frames (about {MAX_FRAMES * SECONDS_PER_FRAME / 60:.0f} min to render)" in text

@@ -140,19 +140,31 @@ def test_report_cli(short_runs, tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+_SERIES = "t,x,y,theta,x_r,y_r\n0,0,0,0,0,0\n0.001,0,0,0,0,0\n"
+
+
+def _mini(d, *, scenario="[simulation]\nduration_s = 0.001\n", series=_SERIES, metrics='{"status": "ok"}',
+          meta='{"status": "ok", "samples": 2, "t_end_s": 0.001}'):
+    """A small hand-made run directory (2 samples, 1 ms), with one file replaced."""
+    d.mkdir()
+    for name, text in (("scenario.toml", scenario), ("timeseries.csv", series), ("metrics.json", metrics),
+                       ("metadata.json", meta)):
+        (d / name).write_text(text)
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda d: None, "no such results directory"),
+    (lambda d: d.write_text("x"), "is a file, not a results directory"),
     (lambda d: d.mkdir(), "not a run directory (no scenario.toml)"),
     (lambda d: (d.mkdir(), (d / "scenario.toml").write_text("name = 'x'\n")), "no timeseries.csv"),
-    (lambda d: (d.mkdir(), (d / "scenario.toml").write_text("name = \n")), "scenario.toml: cannot read it"),
-    (lambda d: (d.mkdir(), (d / "scenario.toml").write_text(""), (d / "timeseries.csv").write_text("t,x\n0,1\n1,2\n")),
-     "lacks the signal(s) y, theta, x_r, y_r"),
-    (lambda d: (d.mkdir(), (d / "scenario.toml").write_text(""),
-                (d / "timeseries.csv").write_text("t,x,y,theta,x_r,y_r\n0,0,0,0,0,0\n1,0,0,zz,0,0\n")),
-     "line 3: expected 6 numbers"),
-    (lambda d: (d.mkdir(), (d / "scenario.toml").write_text(""),
-                (d / "timeseries.csv").write_text("t,x,y,theta,x_r,y_r\n0,0,0,0,0,0\n1,0,0,0,0,0\n"),
-                (d / "metrics.json").write_text("{oops")), "metrics.json: cannot read it"),
+    (lambda d: _mini(d, scenario="name = \n"), "scenario.toml: TOML syntax error"),
+    (lambda d: _mini(d, series="t,x\n0,1\n1,2\n"), "lacks the signal(s) y, theta, x_r, y_r"),
+    (lambda d: _mini(d, series="t,x,y,theta,x_r,y_r\n0,0,0,0,0,0\n1,0,0,zz,0,0\n"),
+     "line 3: expected 6 numbers; column theta is not a number: 'zz'"),
+    (lambda d: _mini(d, metrics="{oops"), "metrics.json: cannot read it"),
+    (lambda d: _mini(d, meta='{"status": "ok", "samples": 3}'),
+     "metadata.json: samples: 3, but scenario.toml's simulation.duration_s = 0.001 s at control_period_s = 0.001 s "
+     "make 2; one of them was edited"),
 ])
 def test_report_bad_input_is_one_line_exit_2_no_output(tmp_path, make, message):
     bad = tmp_path / "bad"
@@ -164,6 +176,12 @@ def test_report_bad_input_is_one_line_exit_2_no_output(tmp_path, make, message):
     assert res.stderr.count("\n") == 1 and res.stderr.startswith("ddmr: error: ")
     assert message in res.stderr and str(bad) in res.stderr
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_a_small_hand_made_run_directory_is_read(tmp_path, capsys):
+    _mini(tmp_path / "mini")
+    assert main(["report", str(tmp_path / "mini"), "--out", str(tmp_path / "r.html")]) == 0
+    assert len(load_results([tmp_path / "mini"]).runs[0].t_s) == 2
 
 
 def test_report_refuses_a_non_html_out(short_runs, tmp_path, capsys):

@@ -10,14 +10,20 @@ path shows where the view is.
 Frame ``k`` (``k = 0 … ⌊T·fps/speed⌋``, ``T`` the longest run's duration) shows simulated
 time ``t_k = k·speed/fps`` [s] and plays at video time ``k/fps``; so a clip holds
 ``⌊T·fps/speed⌋ + 1`` frames. Each robot is drawn at the logged sample nearest ``t_k``
-(at most half a control period away); a run that ended earlier (diverged) stays where it
-stopped. GIF frame delays are whole hundredths of a second, so an fps that does not divide
+(at most half a control period away); a run that ended earlier stays where it stopped. A
+diverged run is drawn up to its last sample before the divergence, and marked from then on
+(a cross on the robot, "LABEL diverged at t = … s" on the frame and in the legend).
+
+A clip is at most :data:`MAX_FRAMES` frames (about 50 ms each to render here, so some 17
+minutes at the limit); the GIF is written frame by frame, so memory holds two frames
+whatever the length. GIF frame delays are whole hundredths of a second, so an fps that does not divide
 100 plays slightly off (20, 25 and 50 are exact).
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import matplotlib
@@ -29,12 +35,54 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Polygon, Rectangle  # noqa: E402
 
-from .report import PAYLOAD_COLOR, color, decimate  # noqa: E402
+from .report import PAYLOAD_COLOR, color, decimate, diverged_text  # noqa: E402
 
 VIDEO_FORMATS = (".gif", ".mp4")
 SIZE_PX = (960, 540)
 DPI = 100
 _TRAIL_POINTS = 4000
+#: The most frames of one clip (16 min 40 s of video at 20 fps).
+MAX_FRAMES = 20_000
+#: Time to render and encode one 960 x 540 frame [s], for estimates: measured 44 ms (GIF) and
+#: 62 ms (MP4) a frame for `ddmr animate` of two 20 s runs (401 frames) on a 2-core Xeon.
+SECONDS_PER_FRAME = 0.05
+DIVERGED_COLOR = "#8b0000"
+
+
+def frame_count(duration_s: float, fps: int, speed: float) -> float:
+    """How many frames :func:`frame_times` gives, ``⌊duration·fps/speed⌋ + 1``, as a float
+    (so that an absurd request is counted, not allocated; ``inf`` when it overflows).
+
+    >>> frame_count(20.0, 20, 1.0), frame_count(20.0, 100000, 0.001)
+    (401.0, 2000000001.0)
+    """
+    n = duration_s * fps / speed
+    return float(math.floor(n + 1e-9) + 1) if math.isfinite(n) else math.inf
+
+
+def _about(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "forever"
+    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if seconds >= 2 * size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.2g} s"
+
+
+def check_frames(duration_s: float, fps: int, speed: float, max_frames: int = MAX_FRAMES) -> int:
+    """The number of frames of a clip of ``duration_s``; ``ValueError`` with the estimate
+    (frames, rendering time) if it is more than ``max_frames``.
+
+    >>> check_frames(20.0, 20, 1.0)
+    401
+    """
+    n = frame_count(duration_s, fps, speed)
+    if n > max_frames:
+        raise ValueError(
+            f"{duration_s:g} s of runs make {n:.3g} frames (about {_about(n * SECONDS_PER_FRAME)} to render), more "
+            f"than the limit of {max_frames:,} (about {_about(max_frames * SECONDS_PER_FRAME)}); lower fps or raise "
+            f"speed: fps/speed at most {max_frames / max(duration_s, 1e-9):.4g} for these runs")
+    return int(n)
 
 
 def frame_times(duration_s: float, fps: int, speed: float) -> np.ndarray:
@@ -47,8 +95,7 @@ def frame_times(duration_s: float, fps: int, speed: float) -> np.ndarray:
         raise ValueError(f"`fps` must be an integer > 0, got {fps!r}.")
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"`speed` must be finite and > 0, got {speed!r}.")
-    n = math.floor(duration_s * fps / speed + 1e-9) + 1
-    return np.arange(n) * (speed / fps)
+    return np.arange(int(frame_count(duration_s, fps, speed))) * (speed / fps)
 
 
 def robot_outline(wheel_radius_m: float, half_track_m: float, com_offset_m: float):
@@ -97,9 +144,12 @@ class Animation:
         Width and height of a frame [px], both even (as H.264 needs).
     title : str, optional
         Default: the run labels joined by " vs ".
+    max_frames : int
+        Raise ``ValueError`` (before any work) if the clip would have more frames.
     """
 
-    def __init__(self, runs, *, fps: int = 20, speed: float = 1.0, size_px=SIZE_PX, title: str | None = None):
+    def __init__(self, runs, *, fps: int = 20, speed: float = 1.0, size_px=SIZE_PX, title: str | None = None,
+                 max_frames: int = MAX_FRAMES):
         self.runs = list(runs)
         if not self.runs:
             raise ValueError("`runs` must hold at least one run.")
@@ -108,7 +158,10 @@ class Animation:
             raise ValueError(f"`size_px` must be even and at least 320 x 180, got {size_px!r}.")
         self.size_px = (int(w), int(h))
         self.fps, self.speed = fps, float(speed)
-        self.times = frame_times(max(float(r.t_s[-1]) for r in self.runs), fps, speed)
+        duration = max(r.t_end_s for r in self.runs)
+        frame_times(0.0, fps, speed)                 # checks fps and speed
+        check_frames(duration, fps, speed, max_frames)
+        self.times = frame_times(duration, fps, speed)
         self.colors = [color(i) for i in range(len(self.runs))]
         self.fig = Figure(figsize=(w / DPI, h / DPI), dpi=DPI, facecolor="white")
         self.canvas = FigureCanvasAgg(self.fig)
@@ -191,7 +244,8 @@ class Animation:
                                                    lw=1.5, zorder=9, visible=False)),
                            ax.text(0, 0, f"{p['mass_kg']:g} kg", fontsize=8, color="white", weight="bold",
                                    ha="center", va="center", zorder=10, visible=False, clip_on=True))
-                          for p in r.payloads])
+                          for p in r.payloads],
+                cross=ax.plot([], [], "X", ms=16, mfc=DIVERGED_COLOR, mec="white", mew=1.5, zorder=11)[0])
             self.robots.append(art)
         self.view_box = over.add_patch(Rectangle((0, 0), 1, 1, fill=False, ec="0.3", lw=1.0, zorder=6))
         self.clock = ax.text(0.012, 0.975, "", transform=ax.transAxes, fontsize=15, weight="bold",
@@ -200,7 +254,12 @@ class Animation:
         self.event = ax.text(0.012, 0.03, "", transform=ax.transAxes, fontsize=9, color="#145214",
                              va="bottom", ha="left", zorder=12,
                              bbox=dict(fc="white", ec="none", alpha=0.8, boxstyle="round,pad=0.2"))
-        handles = [Patch(fc=c, ec=c, alpha=0.7, label=r.label) for c, r in zip(self.colors, self.runs)]
+        self.alert = ax.text(0.988, 0.08, "", transform=ax.transAxes, fontsize=10, color=DIVERGED_COLOR,
+                             weight="bold", va="bottom", ha="right", zorder=12,
+                             bbox=dict(fc="white", ec=DIVERGED_COLOR, alpha=0.9, boxstyle="round,pad=0.3"))
+        handles = [Patch(fc=c, ec=c, alpha=0.7, label=r.label if r.diverged_at_s is None
+                         else f"{r.label}\n(diverged at t = {r.diverged_at_s:.4g} s)")
+                   for c, r in zip(self.colors, self.runs)]
         handles += [Line2D([], [], color="black", ls="--", lw=1.0, label="reference path"),
                     Line2D([], [], ls="", marker="o", mfc="white", mec="black", mew=1.6, label="reference point")]
         if any(r.payloads for r in self.runs):
@@ -221,7 +280,7 @@ class Animation:
 
     @staticmethod
     def _sample(run, t: float):
-        k = min(int(np.searchsorted(run.t_s, t - 0.5 * (run.t_s[1] - run.t_s[0]))), len(run.t_s) - 1)
+        k = min(int(np.searchsorted(run.t_s, t - 0.5 * run.control_period_s)), len(run.t_s) - 1)
         s = run.signals
         return s["x"][k], s["y"][k], s["theta"][k], s["x_r"][k], s["y_r"][k], k
 
@@ -230,6 +289,7 @@ class Animation:
         """Move every artist to simulated time ``t`` [s]."""
         centre = []
         landed = []
+        diverged = []
         labels_at = []              # one "1 kg" label where several robots' payloads overlap
         for art in self.robots:
             r, shape = art["run"], art["shape"]
@@ -267,6 +327,10 @@ class Animation:
                         label.set_visible(True)
                         labels_at.append(at)
                     landed.append(f"{p['mass_kg']:g} kg payload on {r.label} since {p['time_s']:g} s")
+            gone = r.diverged_at_s is not None and t >= r.diverged_at_s - 1e-9
+            art["cross"].set_data([x] if gone else [], [y] if gone else [])
+            if gone:
+                diverged.append(diverged_text(r))
         cx, cy = np.mean(centre, axis=0)
         vw, vh = self.view_w, self.view_w * self.view_aspect
         self.ax.set_xlim(cx - vw / 2, cx + vw / 2)
@@ -274,6 +338,8 @@ class Animation:
         self.view_box.set_bounds(cx - vw / 2, cy - vh / 2, vw, vh)
         self.clock.set_text(f"t = {t:5.2f} s" + (f"  (×{self.speed:g})" if self.speed != 1 else ""))
         self.event.set_text("\n".join(landed))
+        self.alert.set_text("\n".join(diverged))
+        self.alert.set_visible(bool(diverged))
 
     def frame(self, t: float) -> np.ndarray:
         """The frame at simulated time ``t`` [s], ``(height, width, 3)`` uint8 RGB."""
@@ -292,20 +358,39 @@ class Animation:
 
 
 def _write_gif(anim: Animation, path: Path, tick) -> None:
-    from PIL import Image
+    """Write the GIF frame by frame: memory holds two frames, whatever the clip's length.
+
+    (Pillow's ``save(save_all=True, append_images=...)`` keeps every frame until the end.)
+    Each frame after the first is stored as the rectangle that changed (not disposed), so
+    the file matches what Pillow writes, less its per-frame colour tables.
+    """
+    from PIL import GifImagePlugin, Image
     # one palette for the whole clip (from the last frame, where everything is visible, and the
     # first), so that colours do not flicker from frame to frame
     probe = np.concatenate([anim.frame(float(anim.times[-1])), anim.frame(float(anim.times[0]))])
     palette = Image.fromarray(probe).quantize(colors=255, method=Image.Quantize.MEDIANCUT)
-
-    def frames():
+    table = bytes(palette.getpalette("RGB")[: 3 * 256]).ljust(3 * 256, b"\0")
+    w, h = anim.size_px
+    ms = 1000.0 / anim.fps
+    with open(path, "wb") as fh:
+        fh.write(b"GIF89a" + struct.pack("<HHBBB", w, h, 0x80 | 7, 0, 0) + table
+                 + b"!\xff\x0bNETSCAPE2.0\x03\x01" + struct.pack("<H", 0) + b"\0")   # loop forever
+        prev = None
         for rgb in anim.frames():
-            yield Image.fromarray(rgb).quantize(palette=palette, dither=Image.Dither.NONE)
+            im = Image.fromarray(rgb).quantize(palette=palette, dither=Image.Dither.NONE)
+            idx = np.asarray(im)
+            if prev is None:
+                box = (0, 0, w, h)
+            else:
+                changed = idx != prev
+                rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+                box = (int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1) if rows.size \
+                    else (0, 0, 1, 1)           # the same picture: a one-pixel frame keeps its time
+            part = im if box == (0, 0, w, h) else im.crop(box)
+            fh.write(b"".join(GifImagePlugin.getdata(part, offset=box[:2], duration=ms, disposal=1)))
+            prev = idx
             tick(1)
-    it = frames()
-    first = next(it)
-    first.save(path, format="GIF", save_all=True, append_images=it, loop=0,
-               duration=1000.0 / anim.fps, optimize=False, disposal=1)
+        fh.write(b";")
 
 
 def _write_mp4(anim: Animation, path: Path, tick) -> None:

@@ -196,9 +196,14 @@ def _events(runs) -> list[tuple[float, str, str]]:
         traj = r.scenario.get("trajectory", {})
         if traj.get("kind") == "sine_then_line":
             out.setdefault((traj["switch_time_s"], "switch"), ("reference: sine → line", SWITCH_COLOR))
-        if r.meta.get("status") == "diverged":
-            out[(float(r.t_s[-1]), r.label)] = (f"{r.label} diverged", "#000000")
+        if r.diverged_at_s is not None:
+            out[(r.diverged_at_s, r.label)] = (diverged_text(r), "#000000")
     return [(t, text, c) for (t, _), (text, c) in sorted(out.items())]
+
+
+def diverged_text(run) -> str:
+    """How a diverged run is marked, in the report and the animation."""
+    return f"{run.label} diverged at t = {run.diverged_at_s:.4g} s"
 
 
 def _trace(go, x, y, *, name, color_, group, show, dash=None, width=1.6, opacity=1.0):
@@ -278,6 +283,12 @@ def _path_figure(runs, title: str):
         idx = decimate(len(r.t_s))
         fig.add_trace(_trace(go, r.signals["x"][idx], r.signals["y"][idx], name=r.label, color_=color(i),
                              group=r.label, show=True))
+    for i, r in enumerate(runs):
+        if r.diverged_at_s is not None:         # where it was last seen before the state blew up
+            fig.add_trace(go.Scatter(
+                x=[float(r.signals["x"][-1])], y=[float(r.signals["y"][-1])], mode="markers",
+                name=diverged_text(r), legendgroup=r.label, showlegend=True,
+                marker=dict(symbol="x", size=12, color=color(i), line=dict(color="black", width=1))))
     landed = False
     for i, r in enumerate(runs):
         for p in r.payloads:
@@ -427,6 +438,9 @@ def build_report(results: Results, *, title: str | None = None) -> str:
               _metrics_html(runs), "<h2>Plots</h2><p class='meta'>Runs that coincide (a nominal and a "
               "payload run before the payload lands) hide one another: click a legend entry to hide a run. "
               "Dotted verticals: payload landings and other events.</p>"]
+    parts += [f"<p class='note diverged'>{_esc(diverged_text(r))}: drawn up to its last sample before "
+              f"the divergence; the diverged state: {_esc(r.meta.get('reason') or '?')}</p>"
+              for r in runs if r.diverged_at_s is not None]
     specs = []
     for fid, fig, missing in figures(runs):
         spec = pio.to_json(fig, validate=False, pretty=False)

@@ -8,13 +8,13 @@ Units are in the key names (``_m``, ``_s``, ``_kg`` ...) or in the description.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
 from pydantic import (BaseModel, ConfigDict, Field, Strict, ValidationInfo, create_model,
                       field_validator, model_validator)
 
+from .._numbers import NOT_FINITE, PLAIN_NUMBER
 from ..sim.engine import MAX_SAMPLES, SIGNAL_UNITS
 from ..sim.integrators import INTEGRATORS
 
@@ -151,14 +151,11 @@ class WaypointsTrajectory(Section):
 
 
 _MAX_WAYPOINT_FILE_BYTES = 16 * 2**20
-_NUMBER = re.compile(r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)", re.IGNORECASE)
-
-
 def _csv_number(cell: str) -> float:
-    """A plain decimal number (``1``, ``-0.5``, ``2.5e-3``; ``inf``/``nan`` to be refused as
-    not finite); not Python's ``6_0``."""
+    """A plain decimal number (``1``, ``-0.5``, ``2.5e-3``), or ``inf``/``nan`` (refused as
+    not finite by the caller); not Python's ``6_0``."""
     cell = cell.strip()
-    if not _NUMBER.fullmatch(cell):
+    if not (PLAIN_NUMBER.fullmatch(cell) or NOT_FINITE.fullmatch(cell)):
         raise ValueError(cell)
     return float(cell)
 
