@@ -16,7 +16,7 @@ def test_run_writes_each_figure_in_each_format(tmp_path):
     assert main(["run", str(scen), "--out", str(out), "--format", "png,pdf"]) == 0
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["errors.pdf", "errors.png", "path.pdf", "path.png"]
     assert (out / "figures" / "path.pdf").read_bytes().startswith(b"%PDF")
-    assert main(["run", str(scen), "--out", str(out), "--format", "pdf"]) == 0
+    assert main(["run", str(scen), "--out", str(out), "--format", "pdf", "--force"]) == 0
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["errors.pdf", "path.pdf"]
 
 

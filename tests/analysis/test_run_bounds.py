@@ -23,25 +23,36 @@ def _scenario(*overrides):
 
 
 def _peak_rss_bytes(code: str) -> int:
-    """Peak resident memory of a fresh interpreter running ``code`` [bytes]."""
-    proc = subprocess.Popen([sys.executable, "-c", code])
-    _, status, usage = os.wait4(proc.pid, 0)
-    assert os.waitstatus_to_exitcode(status) == 0
-    return usage.ru_maxrss * 1024          # Linux reports kilobytes
+    """Peak resident memory of a fresh interpreter running ``code`` [bytes]: its own VmHWM
+    (not ``ru_maxrss``, which counts the pages of the parent it was forked from)."""
+    tail = "\nprint(open('/proc/self/status').read().split('VmHWM:')[1].split()[0])\n"
+    res = subprocess.run([sys.executable, "-c", code + tail], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    return int(res.stdout.split()[-1]) * 1024
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss in kB is Linux's")
+def _run_code(overrides, out):
+    return (f"from ddmr.analysis.run import run_scenario\nfrom ddmr.scenario import load_scenario\n"
+            f"s = load_scenario({str(TEMPLATE)!r}, {['output.figures=false', *overrides]!r})\n"
+            f"run_scenario(s, {str(out)!r})\n")
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads Linux's /proc")
 @pytest.mark.parametrize("mode", ["sampled", "continuous"])
 def test_the_memory_estimate_covers_the_measured_peak(tmp_path, mode):
-    overrides = ["simulation.duration_s=300", f"simulation.mode={mode!r}".replace("'", '"')]
-    est = estimate_run(_scenario(*overrides))
-    code = (f"from ddmr.analysis.run import run_scenario\nfrom ddmr.scenario import load_scenario\n"
-            f"s = load_scenario({str(TEMPLATE)!r}, {['output.figures=false', *overrides]!r})\n"
-            f"run_scenario(s, {str(tmp_path / 'out')!r})\n")
-    peak = _peak_rss_bytes(code)
+    mode_set = f'simulation.mode="{mode}"'
+    # a 1-sample run first: its peak is the base (and, with a cold numba cache, the compile)
+    tiny = ["simulation.duration_s=0.001", mode_set]
+    peak_tiny = _peak_rss_bytes(_run_code(tiny, tmp_path / "tiny"))
+    overrides = ["simulation.duration_s=300", mode_set]
+    peak = _peak_rss_bytes(_run_code(overrides, tmp_path / "out"))
+    est_tiny, est = estimate_run(_scenario(*tiny)), estimate_run(_scenario(*overrides))
     assert est.samples == 300_001
-    # an estimate that is safe (never below what the run takes) and not wildly above it
-    assert peak <= est.memory_bytes <= 1.6 * peak, (peak, est)
+    # safe: never below what the run takes, a first run's compile included
+    assert peak_tiny <= est_tiny.memory_bytes and peak <= est.memory_bytes, (peak_tiny, peak, est)
+    # and what the samples add is estimated within 50 % above what they take
+    grown, estimated = peak - peak_tiny, est.memory_bytes - est_tiny.memory_bytes
+    assert grown <= estimated <= 1.5 * grown, (grown, estimated)
     written = sum(p.stat().st_size for p in (tmp_path / "out").glob("timeseries.*"))
     assert written <= est.output_bytes <= 1.4 * written, (written, est)
 

@@ -12,7 +12,6 @@ import dataclasses
 import json
 import os
 import platform
-import shutil
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -26,7 +25,7 @@ from ..scenario.build import build
 from ..scenario.model import FIGURES, Scenario
 from ..sim.engine import SIGNAL_UNITS
 from ..sim.result import SimResult
-from .outputs import Target, output_directory
+from .outputs import Target, free_bytes, output_directory
 from .metrics import run_metrics
 from .plots import run_figures
 
@@ -117,14 +116,15 @@ def _gb(n: float) -> str:
 
 
 # Peak memory per logged sample, in 8-byte values: the kernel's log, its column copy with
-# the derived signals, the noise and the metric temporaries (about 40 values), and the
-# reference with its temporaries while it is sampled (about 15 values per reference row:
-# one row per sample, or one per half integrator step in continuous mode). Measured on this
-# project's 2-core machine: 439 B/sample sampled, 1289 B/sample continuous (4 substeps),
-# over a 270 MB base; the constants below add about 20 % (tests/analysis/test_run_bounds.py).
-_SAMPLE_VALUES = 48
+# the derived signals, the noise, the metric temporaries and the writers' blocks (about 50
+# values), and the reference with its temporaries while it is sampled (about 15 values per
+# reference row: one row per sample, or one per half integrator step in continuous mode).
+# Measured on this project's 2-core machine: 440-560 B/sample sampled, 1290 B/sample
+# continuous (4 substeps), over a base of 270 MB (470 MB on a first run, while LLVM
+# compiles the kernels); the constants below are above those (tests/analysis/test_run_bounds.py).
+_SAMPLE_VALUES = 58
 _REF_ROW_VALUES = 18
-_BASE_MEMORY = 300 * 2**20          # the interpreter, numpy, numba and the compiled kernels
+_BASE_MEMORY = 520 * 2**20          # the interpreter, numpy, numba, and compiling the kernels
 _CSV_BYTES_PER_VALUE = 18.5         # a ".17g" number and its comma (17.4 measured)
 _PARQUET_BYTES_PER_VALUE = 8.5      # at most a float64 and its share of the metadata (4 measured)
 
@@ -152,14 +152,8 @@ def check_run_fits(scenario: Scenario, out_dir: Path | str) -> RunEstimate:
         raise ValueError(f"simulation.duration_s: {sim.duration_s:g} s at {sim.control_period_s:g} s per "
                          f"sample is {est.describe()}, more than the limit of {_gb(limit)} of memory "
                          f"(half this machine's, at most 8.6 GB); {fix}")
-    probe = Path(os.path.abspath(out_dir))
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    try:
-        free = shutil.disk_usage(probe).free
-    except OSError:
-        return est
-    if est.output_bytes > free:
+    free = free_bytes(out_dir)
+    if free is not None and est.output_bytes > free:
         raise ValueError(f"simulation.duration_s: {sim.duration_s:g} s at {sim.control_period_s:g} s per "
                          f"sample is {est.describe()}, more than the {_gb(free)} free where {out_dir} goes; "
                          f"{fix}, keep fewer output.signals, or set output.parquet = false")
