@@ -1,19 +1,16 @@
 """Reference trajectories: each feed-forward column against finite differences of the columns
 it derives from (θ_r, v_r from the sampled positions; ω_r from θ_r; v̇_r from v_r; ω̇_r from
-ω_r), closed forms for the simple shapes, and the Waypoints time law and validation."""
+ω_r), closed forms for the simple shapes, and validation. Waypoints: test_waypoints.py."""
 
 import math
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import ddmr
-from ddmr import Circle, FigureEight, Line, SineThenLine, Waypoints
+from ddmr import Circle, FigureEight, Line, SineThenLine
 
 H = 1e-4       # central-difference step [s]
-
-WAYPOINTS = [(0, 0), (2, 0), (3, 1.5), (1.5, 3), (-1, 2), (-0.5, 0.5)]
 
 SMOOTH = {
     "sine-part": (SineThenLine(), (0.05, 2 * math.pi - 0.05)),
@@ -117,108 +114,6 @@ def test_figure_eight_shape():
     assert r[0, 2] == pytest.approx(math.pi / 4, abs=1e-15)                  # dy/dx = 1 at φ = 0
     assert np.min(r[:, 3]) > 0.0                                              # never stops
     assert r[-1, :2] == pytest.approx(r[0, :2], abs=1e-13)                     # one lap per period
-
-
-# --------------------------------------------------------------------- Waypoints ----------
-
-@pytest.fixture(scope="module")
-def waypoints():
-    return Waypoints(points_m=WAYPOINTS, speed_m_s=0.7)
-
-
-def test_waypoints_pass_through_every_waypoint(waypoints):
-    w = waypoints
-    t = np.linspace(0.0, w.duration_s, 20001)
-    r = w.sample(t)
-    for p in WAYPOINTS:
-        d = np.hypot(r[:, 0] - p[0], r[:, 1] - p[1])
-        i = int(np.argmin(d))
-        if i in (0, t.size - 1):             # the ends are reached at t = 0 and t = duration
-            assert d[i] < 1e-12
-            continue
-        # the closest approach: (p(t) − w) · ṗ(t) = 0, bracketed by the grid neighbours
-        g = lambda tt: float(np.dot(w.sample(tt)[:2] - p, w.sample(tt)[3] * np.array(  # noqa: E731
-            [math.cos(w.sample(tt)[2]), math.sin(w.sample(tt)[2])])))
-        ts = brentq(g, t[i - 1], t[i + 1], xtol=1e-15)
-        # the spline interpolates the waypoint exactly at a knot: measured distance 0.0 (the
-        # root lands on the knot); 1e-9 m allows for the root finder's xtol times the speed
-        assert np.hypot(*(w.sample(ts)[:2] - p)) < 1e-9
-    # and in order: the closest-approach times increase along the list
-    times = [t[int(np.argmin(np.hypot(r[:, 0] - p[0], r[:, 1] - p[1])))] for p in WAYPOINTS]
-    assert np.all(np.diff(times) > 0)
-
-
-def test_waypoints_speed(waypoints):
-    w = waypoints
-    t = np.linspace(0.0, w.duration_s, 100001)
-    r = w.sample(t)
-    # "(nearly) constant speed": measured max |v_r/speed − 1| = 1.4e-4; 1e-3 (0.1 %) asserted
-    assert np.max(np.abs(r[:, 3] / 0.7 - 1.0)) < 1e-3
-    # arc length of the sampled path / duration is the speed (polyline of 1e5 chords: its
-    # length error is ~ (Δs)² κ / 24 per chord, ~1e-9 relative; measured 5e-8)
-    arc = np.sum(np.hypot(np.diff(r[:, 0]), np.diff(r[:, 1])))
-    assert arc / w.duration_s == pytest.approx(0.7, rel=1e-6)
-    # past the end: straight on along the final tangent at the final speed
-    end = w.sample(w.duration_s)
-    later = w.sample(w.duration_s + 2.0)
-    heading = np.array([math.cos(end[2]), math.sin(end[2])])
-    assert later[:2] == pytest.approx(end[:2] + 2.0 * end[3] * heading, abs=1e-12)
-    assert later[2:4] == pytest.approx(end[2:4], abs=1e-12) and later[4] == 0.0
-
-
-def test_waypoints_feed_forward(waypoints):
-    """θ_r, v_r, ω_r, v̇_r, ω̇_r by central differences, as for the smooth shapes.
-
-    The time law is a C² cubic spline, so its third derivative, hence ω̇_r (and θ̈_r), jumps
-    at the spline's knots; a stencil straddling a knot measures an average of the two sides.
-    Sample times within 2h of a knot are therefore skipped. The knots are an implementation
-    detail (``_spline.x``), used only to place the samples.
-    """
-    w = waypoints
-    knots = w._spline.x
-    t = _times((0.0, w.duration_s), n=600, seed=4)
-    t = t[np.min(np.abs(t[:, None] - knots[None, :]), axis=1) > 2 * H]
-    assert t.size > 500
-    r = w.sample(t)
-    xdot = fd(lambda tt: w.sample(tt)[:, 0], t)
-    ydot = fd(lambda tt: w.sample(tt)[:, 1], t)
-    # truncation h² f'''/6 with |f'''| of order 1 here, rounding ~1e-16 * 3/h; measured worst
-    # 5.5e-9 (ω̇_r); 1e-7 leaves an 18x margin.
-    tol = 1e-7
-    assert r[:, 2] == pytest.approx(np.arctan2(ydot, xdot), abs=tol)
-    assert r[:, 3] == pytest.approx(np.hypot(xdot, ydot), abs=tol)
-    wd = (np.unwrap(w.sample(t + H)[:, 2] - w.sample(t - H)[:, 2] + math.pi) - math.pi) / (2 * H)
-    assert r[:, 4] == pytest.approx(wd, abs=tol)
-    assert r[:, 5] == pytest.approx(fd(lambda tt: w.sample(tt)[:, 3], t), abs=tol)
-    assert r[:, 6] == pytest.approx(fd(lambda tt: w.sample(tt)[:, 4], t), abs=tol)
-
-
-def test_two_waypoints_make_a_straight_segment():
-    w = Waypoints(points_m=[(0.0, 0.0), (3.0, 4.0)], speed_m_s=0.5)
-    assert w.duration_s == pytest.approx(10.0, rel=1e-9)            # 5 m at 0.5 m/s
-    r = w.sample(np.linspace(0.0, 10.0, 101))
-    assert r[:, 2] == pytest.approx(math.atan2(4.0, 3.0), abs=1e-9)
-    assert r[:, 3] == pytest.approx(0.5, rel=1e-9)
-    assert r[:, 4] == pytest.approx(0.0, abs=1e-9)
-
-
-@pytest.mark.parametrize("points, match", [
-    ([(0.0, 0.0)], "at least 2"),
-    (np.zeros((0, 2)), "at least 2"),
-    ([(0.0, 0.0), (1.0, 1.0), (1.0, 1.0), (2.0, 0.0)], "repeats"),
-    ([0.0, 1.0, 2.0], "shape"),
-    ([(0.0, 0.0, 0.0), (1.0, 1.0, 1.0)], "shape"),
-    ([(0.0, 0.0), (math.nan, 1.0)], "finite"),
-])
-def test_waypoints_validation(points, match):
-    with pytest.raises(ValueError, match=match):
-        Waypoints(points_m=points)
-
-
-@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf])
-def test_waypoints_speed_validation(bad):
-    with pytest.raises(ValueError, match="speed_m_s"):
-        Waypoints(points_m=WAYPOINTS, speed_m_s=bad)
 
 
 @pytest.mark.parametrize("cls, field, bad", [
