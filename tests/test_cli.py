@@ -148,5 +148,5 @@ def test_reproduce_tuned_gains_track_at_1khz(tmp_path):
     doc = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert doc["setting"]["mode"] == "sampled" and doc["setting"]["control_period_s"] == 1e-3
     for r in doc["runs"]:
-        assert r["capture_time_s"] is not None and r["max_position_error_after_10s_m"] < 0.05
+        assert r["capture_time_s"] is not None and r["max_position_error_late_m"] < 0.05
         assert r["supply_saturated_fraction"] < 0.05

@@ -58,24 +58,48 @@ def read_inputs_csv(path: Path, actuator: str):
         raise UserError(str(exc)) from None
 
 
+def _plant_of_scenario(path: str, actuator: str | None):
+    """The REAL plant of a scenario file (robot, motors, actuator, with its
+    ``disturbances.mismatch``: what ``ddmr run`` integrates) and its actuator kind;
+    ``--actuator`` must agree with the scenario's."""
+    from .scenario import ScenarioError, build, load_scenario
+    try:
+        scenario = load_scenario(path)
+    except ScenarioError as exc:
+        raise UserError("\n".join(exc.problems)) from None
+    kind = scenario.actuator.kind
+    if actuator is not None and actuator != kind:
+        raise UserError(f"--actuator {actuator} contradicts actuator.kind = {kind!r} in {path}; "
+                        f"leave --actuator out (the scenario's is used) or make them agree")
+    return build(scenario).plant, kind
+
+
 def _cmd_plant(args) -> int:
     from .analysis import plant_io
     from .analysis.outputs import check_output_file, output_file, said
     from .model.plant import DCMotors, IdealTorque, Plant
+    from .scenario.checks import replay_step_s
     from .sim.engine import replay
-    check_output_file(args.out, force=args.force, inputs=[args.inputs])
+    inputs = [args.inputs] + ([args.scenario] if args.scenario else [])
+    check_output_file(args.out, force=args.force, inputs=inputs)
     payload = _parse_payload(args.payload) if args.payload else None
+    if args.scenario:
+        plant, args.actuator = _plant_of_scenario(args.scenario, args.actuator)
+    else:
+        args.actuator = args.actuator or "dc"
+        plant = Plant(actuator=DCMotors() if args.actuator == "dc" else IdealTorque())
     t, u = read_inputs_csv(Path(args.inputs), args.actuator)
-    plant = Plant(actuator=DCMotors() if args.actuator == "dc" else IdealTorque())
     try:
-        states = replay(plant, t, u, payload=payload)
+        # the default 0.25 ms step, or shorter where the plant's motors need it (ddmr.scenario.checks)
+        states = replay(plant, t, u, payload=payload,
+                        max_step_s=replay_step_s(plant, [payload] if payload is not None else []))
     except FloatingPointError as exc:
         print(f"ddmr: error: {args.inputs}: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
     except ValueError as exc:                    # too many integrator steps
         raise UserError(f"{args.inputs}: {exc}") from None
     count, largest, first = plant_io.clipped(u, plant.input_limit)
-    with output_file(args.out, force=args.force, inputs=[args.inputs]) as target:
+    with output_file(args.out, force=args.force, inputs=inputs) as target:
         plant_io.write_states_csv(target.tmp, t, plant.state_labels, states)
     if count:
         unit = plant_io.UNITS[args.actuator]
@@ -100,6 +124,7 @@ def _cmd_init(args) -> int:
 
 def _cmd_validate(args) -> int:
     from .scenario import ScenarioError, load_scenario
+    from .scenario.checks import reference_warnings
     failed = 0
     for name in args.files:
         try:
@@ -107,13 +132,16 @@ def _cmd_validate(args) -> int:
             if sweep is not None:
                 print(f"{name}: ok (a sweep: {sweep})")
                 continue
-            load_scenario(name)
+            scenario = load_scenario(name)
         except ScenarioError as exc:
             failed += 1
             for problem in exc.problems:
                 print(f"ddmr: error: {problem}", file=sys.stderr)
         else:
             print(f"{name}: ok")
+            # what the reference asks beyond the motors: a warning, not an error (exit status unchanged)
+            for warning in reference_warnings(scenario):
+                print(f"ddmr: warning: {name}: {warning}", file=sys.stderr)
     return EXIT_USAGE if failed else 0
 
 
@@ -153,6 +181,8 @@ def _cmd_run(args) -> int:
                                                 progress=progress)
     print(summary_table(metrics, meta))
     print(f"\n{said(target)}/")
+    for warning in meta.get("warnings", []):       # a warning is no error: the exit status stays
+        print(f"ddmr: warning: {args.file}: {warning}", file=sys.stderr)
     if meta["status"] != "ok":
         print(f"ddmr: error: {args.file}: {meta['reason']}", file=sys.stderr)
         return EXIT_DIVERGED
@@ -291,13 +321,15 @@ def _formats(text: str) -> tuple[str, ...]:
 
 def _cmd_reproduce(args) -> int:
     from .analysis.outputs import said
-    from .analysis.reproduce import reproduce
+    from .analysis.reproduce import reproduce, reproduction_warnings
     formats = _formats(args.format)
     start = time.perf_counter()
     _, table, target = reproduce(Path(args.out), gains=args.gains, formats=formats, force=args.force)
     print(table)
     print(f"\n{said(target)}/ (report.html, metrics.json, metrics.csv, reproduction.md, figures/, runs/) "
           f"in {time.perf_counter() - start:.1f} s")
+    for warning in reproduction_warnings(target.path):
+        print(f"ddmr: warning: {warning}", file=sys.stderr)
     return 0
 
 
@@ -382,20 +414,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"ddmr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("plant", help="replay wheel inputs from a CSV through the robot model",
-                       description="Replay wheel inputs through the model (Table A1 robot; motor "
-                                   "parameters are the SPEC's ASSUMED defaults). Each input row is "
+                       description="Replay wheel inputs through the model: the robot, motors and actuator "
+                                   "of --scenario FILE (its real plant: disturbances.mismatch applied; its "
+                                   "payload events are not, use --payload), else the Table A1 robot with the "
+                                   "SPEC's ASSUMED motor. Each input row is "
                                    "held until the next row's time (the last row's time ends the replay); "
                                    "the robot starts at rest at (0, 0, 0) at the first row's time (t need not "
                                    "start at 0; --payload's time is on the same clock). Inputs beyond the "
                                    "supply (or torque limit) are clipped to it, with a warning. Limits: "
                                    "64 MiB of inputs, 2e8 integrator steps of 0.25 ms (50,000 s of inputs, "
-                                   "about half a minute).")
+                                   "about half a minute; a step shorter than 0.25 ms where a scenario's "
+                                   "motors need it, the same criterion as simulation.substeps = \"auto\").")
     p.add_argument("--inputs", required=True, metavar="IN.csv",
                    help="header t,u_R,u_L (volts, dc) or t,tau_R,tau_L (N m, torque), then at least 2 rows "
                         "of plain decimal numbers with t [s] increasing; UTF-8, any line ends")
     p.add_argument("--out", required=True, metavar="OUT.csv",
                    help="one row per input row: t,x,y,theta,v,omega[,i_R,i_L] (SI units)")
-    p.add_argument("--actuator", choices=("dc", "torque"), default="dc", help="actuator model (default dc)")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="a scenario file whose robot, motors and actuator (and mismatch) are replayed")
+    p.add_argument("--actuator", choices=("dc", "torque"), default=None,
+                   help="actuator model (default dc, or the scenario's; must agree with it)")
     p.add_argument("--payload", metavar="KG@SECONDS", help="add a payload, e.g. 1.0@5")
     _add_force_option(p, "an existing OUT.csv")
     p.set_defaults(func=_cmd_plant)

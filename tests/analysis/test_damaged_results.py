@@ -21,6 +21,7 @@ from ddmr.analysis.animate import Animation
 from ddmr.analysis.report import build_report, plot_specs
 from ddmr.analysis.results import load_results
 from ddmr.cli import main
+from ddmr.sim.engine import SIGNAL_UNITS
 
 TEMPLATE = Path(str(resources.files("ddmr") / "scenarios" / "paper_nominal_pid.toml"))
 # The omega loop on the torque plant, sampled at 1 ms, is stable for kp below about 20
@@ -165,9 +166,9 @@ DAMAGES = [
     ("huge x_r in an ok run", "ok", lambda d: _set_cell(d, 5, "x_r", "1e300"), "timeseries.csv",
      "column x_r: x_r = 1e+300 at t = 0.005 s, out of range (|x_r| <= 1e+09)"),
     ("a word in the series", "ok", lambda d: _set_cell(d, 3, "theta", "zz"), "timeseries.csv",
-     "timeseries.csv: line 5: expected 30 numbers; column theta is not a number: 'zz'"),
+     f"timeseries.csv: line 5: expected {len(SIGNAL_UNITS)} numbers; column theta is not a number: 'zz'"),
     ("a row too short", "ok", lambda d: _edit_csv(d, lambda ls: ls[:5] + ["0.004,1,2\n"] + ls[6:]),
-     "timeseries.csv", "timeseries.csv: line 6: expected 30 numbers, got 3 values"),
+     "timeseries.csv", f"timeseries.csv: line 6: expected {len(SIGNAL_UNITS)} numbers, got 3 values"),
     ("a column named twice", "ok", lambda d: _edit_csv(d, lambda ls: [ls[0].replace(",y,", ",x,", 1)] + ls[1:]),
      "timeseries.csv", "timeseries.csv: line 1: the column 'x' appears twice"),
     ("no x column", "ok", lambda d: _edit_csv(d, lambda ls: [ls[0].replace(",x,", ",xx,", 1)] + ls[1:]),
@@ -177,7 +178,7 @@ DAMAGES = [
     ("binary csv", "ok", lambda d: (_csv_only(d), (d / "timeseries.csv").write_bytes(b"t,x\n\xff\xfe\x00garbage")),
      "timeseries.csv", "timeseries.csv: cannot read it (not UTF-8 text"),
     ("csv larger than its rows can be", "ok", lambda d: (_csv_only(d), _sparse("timeseries.csv", 3_000_000)(d)),
-     "timeseries.csv", "timeseries.csv: 3,000,000 bytes, more than 2,001 rows of 30 numbers can take"),
+     "timeseries.csv", f"timeseries.csv: 3,000,000 bytes, more than 2,001 rows of {len(SIGNAL_UNITS)} numbers can take"),
     ("parquet of random bytes", "ok", _write("timeseries.parquet", bytes(range(256)) * 40), "timeseries.parquet",
      "timeseries.parquet: cannot read it (ArrowInvalid); if timeseries.csv is intact, remove the parquet file"),
     # -- scenario.toml

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ddmr.analysis.metrics import capture_time_s, run_metrics
+from ddmr.analysis.metrics import MetricSettings, capture_time_s, run_metrics
 from ddmr.model.plant import Plant
 from ddmr.sim.result import SimResult, Status
 
@@ -34,12 +34,25 @@ def test_error_integrals_match_closed_forms():
 def test_torque_and_energy_metrics():
     t = np.linspace(0.0, 1.0, 10001)
     tau = np.sin(2 * np.pi * t)
-    power = np.full_like(t, 3.0)
-    m = run_metrics(_fake_result(t, tau_R=tau, tau_L=-2 * tau, power=power))
+    # the energies are the plant's integrated states: the metric is their final value
+    m = run_metrics(_fake_result(t, tau_R=tau, tau_L=-2 * tau, i_R=np.zeros_like(t),
+                                 electrical_energy=3.0 * t, copper_loss=2.0 * t))
     assert m["tau_R_peak_nm"] == pytest.approx(1.0, rel=1e-6)
     assert m["tau_L_peak_nm"] == pytest.approx(2.0, rel=1e-6)
     assert m["tau_R_rms_nm"] == pytest.approx(1 / math.sqrt(2), rel=1e-3)
-    assert m["electrical_energy_j"] == pytest.approx(3.0, rel=1e-12)
+    assert m["electrical_energy_j"] == 3.0 and m["copper_loss_j"] == 2.0
+
+
+def test_total_variation_and_command_limiting():
+    # u_R flips between ±12 V every sample (24 V per step), u_L ramps by 1 V per step:
+    # (24 + 1)/2 V per step per wheel, 1000 steps per second
+    t = np.arange(1001) * 1e-3
+    u_r = np.where(np.arange(1001) % 2 == 0, 12.0, -12.0)
+    u_l = np.arange(1001) * 1.0
+    limited = (np.arange(1001) % 4 == 0).astype(float)
+    m = run_metrics(_fake_result(t, u_R=u_r, u_L=u_l, command_limited=limited))
+    assert m["control_total_variation_v_per_s"] == pytest.approx(0.5 * (24.0 + 1.0) * 1000, rel=1e-12)
+    assert m["command_limited_fraction"] == pytest.approx(251 / 1001, rel=1e-12)
 
 
 def test_capture_time():
@@ -53,4 +66,33 @@ def test_max_error_after_10s():
     t = np.linspace(0, 20, 2001)
     pe = np.where(t < 10, 1.0, 0.02)
     pe[-1] = 0.03
-    assert run_metrics(_fake_result(t, position_error=pe))["max_position_error_after_10s_m"] == 0.03
+    assert run_metrics(_fake_result(t, position_error=pe))["max_position_error_late_m"] == 0.03
+
+
+def test_the_late_window_and_capture_radius_are_settings():
+    t = np.linspace(0, 20, 2001)
+    pe = np.where(t < 5, 0.5, 0.02)
+    settings = MetricSettings(late_after_s=3.0, capture_radius_m=0.01)
+    m = run_metrics(_fake_result(t, position_error=pe), settings)
+    assert m["max_position_error_late_m"] == 0.5       # from 3 s on
+    assert m["capture_time_s"] is None                      # 2 cm never below 1 cm
+    m = run_metrics(_fake_result(t, position_error=pe))
+    assert m["max_position_error_late_m"] == 0.02 and m["capture_time_s"] == 5.0
+
+
+def test_payload_windows():
+    t = np.arange(1001) * 0.01                               # 10 s
+    pe = np.full_like(t, 0.01)
+    pe[300:350] = 0.2                                        # after the landing at 3 s: out until 3.5 s
+    pe[700] = 0.04                                           # after the second at 7 s: inside the radius
+    r = SimResult(t_s=t, signals=dict(_fake_result(t, position_error=pe).signals), status=Status.OK,
+                  meta=dict(plant=Plant(), landing_steps=(300, 700)))
+    m = run_metrics(r)
+    assert m["payload1_max_position_error_m"] == 0.2 and m["payload1_recovery_time_s"] == pytest.approx(0.5)
+    assert m["payload2_max_position_error_m"] == 0.04 and m["payload2_recovery_time_s"] == 0.0
+    assert "payload3_max_position_error_m" not in m
+    pe = pe.copy()
+    pe[990:] = 0.3                                           # out again at the end: not recovered
+    m = run_metrics(SimResult(t_s=t, signals=dict(_fake_result(t, position_error=pe).signals), status=Status.OK,
+                              meta=dict(plant=Plant(), landing_steps=(300, 700))))
+    assert m["payload2_max_position_error_m"] == 0.3 and m["payload2_recovery_time_s"] is None

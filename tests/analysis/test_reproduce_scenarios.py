@@ -3,14 +3,25 @@ direct API gives (tests/analysis/data/reproduce_golden.json was first written fr
 ``simulate(Plant(), make_controller(loop, gains), SineThenLine(), ...)`` before the
 scenario files existed).
 
-It was rewritten once, deliberately, for the SIMD batch engine: the plant's and the
+It was rewritten twice, deliberately. For the SIMD batch engine: the plant's and the
 backstepping's sin/cos became the vectorisable :func:`ddmr._vecmath.sincos` (absolute error
 < 4e-16 against libm), divisions by constants became multiplications by their reciprocals,
 and the position error is ``sqrt(dx² + dy²)`` instead of ``hypot``. 14 of the 16 runs moved
 by less than 6e-13 relative. The two sampled PID runs with the paper's gains moved by up to
 10 % (net electrical energy, a small difference of large terms) and 0.7 % (errors): that
 loop is unstable at 1 kHz (spectral radius 1.69, tests/sim/test_sampled_stability.py), so its
-limit cycle amplifies last-bit differences, and its metrics mean only their first digits."""
+limit cycle amplifies last-bit differences, and its metrics mean only their first digits.
+
+Then for issue 10: the electrical energy became a state of the plant's ODE (before: the
+sampled power u·i by the trapezoid rule, biased where the voltage is held while the current
+moves, or switches within a step), new metrics were added (copper loss, command-limited
+fraction, input total variation, payload windows) and max_position_error_after_10s_m was
+renamed max_position_error_late_m. Every other number is bit for bit what it was. The
+energies moved: continuous PID +0.2 to +0.3 % (6.649 -> 6.667 J nominal), continuous sgn-SMC
+with the paper's gains 5.30 -> 48.3 J (its voltage switches at the integrator's stages, so its
+energy depends on the step: 24.4 J at 8 substeps, 13.7 J at 32; the run is warned as
+chattering), sampled with the paper's gains -110.8 -> 837.7 J (PID) and 387.1 -> 1067 J (SMC),
+the tuned gains +0.1 to +0.3 %."""
 
 import json
 from pathlib import Path

@@ -17,7 +17,7 @@ def _both(states, inputs, pc, h, a, b):
     tmp = np.empty(N_STATE)
     for i in range(states.shape[0]):
         s = states[i]
-        r = plant_rk4_step((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]),
+        r = plant_rk4_step((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9]),
                            inputs[i, 0], inputs[i, 1], pc, h)
         for j in range(N_STATE):
             out[i, 0, j] = r[j]
@@ -29,7 +29,7 @@ def _both(states, inputs, pc, h, a, b):
 
 def test_scalar_rk4_is_the_tableau_rk4_bit_for_bit():
     rng = np.random.default_rng(3)
-    states = rng.normal(size=(2000, N_STATE)) * [1, 1, 4, 1, 5, 3, 3, 1]
+    states = rng.normal(size=(2000, N_STATE)) * [1, 1, 4, 1, 5, 3, 3, 1, 10, 10]
     inputs = rng.normal(scale=15.0, size=(2000, 2))      # beyond U_max: saturation included
     tab = get_integrator("rk4")
     for plant in (Plant(), Plant(actuator=IdealTorque()),

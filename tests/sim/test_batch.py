@@ -12,7 +12,8 @@ from ddmr.sim.engine import _LOG_LABELS
 
 
 def _spec(**sections):
-    doc = {"simulation": {"duration_s": 12.0}, **sections}
+    # an explicit substeps: runs whose plants differ would get different "auto" counts
+    doc = {**sections, "simulation": {"duration_s": 12.0, "substeps": 4, **sections.get("simulation", {})}}
     return build(validate_data(doc))
 
 
@@ -38,10 +39,10 @@ def test_batch_equals_single_runs():
     for i, spec in enumerate(specs):
         single = spec.simulate()
         assert batch["ok"][i] == single.ok
-        want = run_metrics(single)
+        want = run_metrics(single, spec.metrics)
         for key in METRIC_KEYS:
             got = batch[key][i]
-            if want[key] is None:
+            if want.get(key) is None:
                 assert math.isnan(got), (i, key, got)
             else:
                 # the same kernel runs both: only the metric reduction differs (numba loops vs
@@ -88,8 +89,9 @@ def _single_metrics(spec):
     r = spec.simulate()
     log = np.column_stack([r[name] if name in r.signals else np.zeros_like(r.t_s) for name in _LOG_LABELS])
     out = np.full(len(METRIC_KEYS), np.nan)
+    landing = np.array([0, *r.meta["landing_steps"]], dtype=np.int64)
     log_metrics(log, log.shape[0], spec.sim_kwargs["control_period_s"], spec.plant.is_dc,
-                spec.plant.input_limit, out)
+                spec.plant.input_limit, spec.metrics.late_after_s, spec.metrics.capture_radius_m, landing, out)
     return r.ok, out
 
 
@@ -104,7 +106,9 @@ def test_simd_lanes_equal_single_runs_bit_for_bit(extra, actuator):
     rng = np.random.default_rng(11)
     specs = []
     for j in range(LANES + 5):
-        dist = {"payload": [{"mass_kg": float(rng.uniform(0, 2)), "time_s": float(rng.uniform(0, 8))}],
+        landing = "at_rest" if j % 4 == 1 else "with_robot"
+        dist = {"payload": [{"mass_kg": float(rng.uniform(0, 2)), "time_s": float(rng.uniform(0, 5)),
+                             "landing": landing}] + ([{"mass_kg": 0.3, "time_s": 4.5}] if j % 5 == 2 else []),
                 "mismatch": {"armature_resistance_ohm": float(rng.uniform(0.8, 1.2))}, **extra}
         if j % 3 == 0:
             dist["noise"] = {"theta_rad": 0.001, "omega_rad_s": 0.02, "seed": j}
@@ -119,7 +123,9 @@ def test_simd_lanes_equal_single_runs_bit_for_bit(extra, actuator):
                                        "smc": {"alpha_v": 100.0, "alpha_w": 100.0,
                                                "boundary_layer_v": 1.0, "boundary_layer_w": 1.0}},
                            disturbances=dist,
-                           simulation={"duration_s": 6.0, "initial_pose": [0.0, float(rng.normal(0, 0.1)), 0.0]}))
+                           metrics={"late_after_s": float(rng.uniform(1, 5)), "capture_radius_m": float(rng.uniform(0.005, 0.05))},
+                           simulation={"duration_s": 6.0, "substeps": 4,
+                                       "initial_pose": [0.0, float(rng.normal(0, 0.1)), 0.0]}))
     batch = simulate_batch(specs, trace_every=50)
     assert not batch["ok"][7] and batch["ok"].sum() == len(specs) - 1
     for i, spec in enumerate(specs):

@@ -8,6 +8,7 @@ import pytest
 from ddmr import Line, Payload, Plant, RobotParams, SineThenLine, make_controller, replay, simulate
 from ddmr.model.params import MotorParams
 from ddmr.sim.disturbances import CommandLimits, Disturbances, MeasurementNoise
+from ddmr.model.plant import N_MEASURED, N_STATE, ODO
 from ddmr.sim.engine import _measure
 
 CTRL = make_controller("pid", "tuned")
@@ -58,14 +59,14 @@ def test_encoder_measurement_is_count_differences():
     # wheel angles (odo ± L θ)/R; 1000 counts/rev; state moved by known counts since last sample
     pn = Plant().consts()
     step = 2 * math.pi / 1000
-    s = np.zeros(8)
+    s = np.zeros(N_STATE)
     noise = np.zeros(5)            # this sample's noise row
     counts = np.zeros(2)
-    out = np.empty(8)
-    _measure(s, 0, noise, 1000, counts, 1e-3, pn, out)
-    s[7] = 7.3 * step * pn.R      # both wheels turned 7.3 counts: 7 whole counts seen
+    out = np.empty(N_MEASURED)
+    _measure(s, 0, noise, 1000, counts, 1e-3, pn, pn, out)
+    s[ODO] = 7.3 * step * pn.R    # both wheels turned 7.3 counts: 7 whole counts seen
     s[3] = 123.0                  # the true speed is ignored by an encoder
-    _measure(s, 1, noise, 1000, counts, 1e-3, pn, out)
+    _measure(s, 1, noise, 1000, counts, 1e-3, pn, pn, out)
     assert out[3] == pytest.approx(7 * step / 1e-3 * pn.R, rel=1e-12)
     assert out[4] == 0.0
 

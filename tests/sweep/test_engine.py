@@ -182,7 +182,7 @@ seed = 4
 "simulation.duration_s" = { dist = "grid", values = [1.0, 1.5] }
 "simulation.mode" = { dist = "choice", values = ["sampled", "continuous"] }
 "trajectory.amplitude_m" = { dist = "choice", values = [0.5, 1.0] }
-"simulation.substeps" = { dist = "choice", values = [2, 4] }
+"simulation.substeps" = { dist = "choice", values = [3, 4] }
 """
 
 

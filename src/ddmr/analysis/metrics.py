@@ -1,6 +1,14 @@
 """Tracking metrics of one run.
 
-Integrals use the trapezoidal rule over the logged samples (one per control period).
+Integrals of the errors use the trapezoidal rule over the logged samples (one per control
+period). The errors are those of the TRUE pose (what the robot did), not of the measured
+pose the controller saw (logged as ``e_x_measured``, …). The energies are states of the
+plant's ODE, integrated with the motion over every hold interval of the input
+(:mod:`ddmr.model.plant`), so they are exact to the integrator's accuracy even when the
+voltage is held while the current moves.
+
+The batch engine computes the same metrics as the runs go (``ddmr.sim.batch``); the two
+definitions are held equal by ``tests/sim/test_batch.py``.
 """
 
 from __future__ import annotations
@@ -10,8 +18,8 @@ import math
 import numpy as np
 
 from ..sim.result import SimResult
+from ..sim.windows import CAPTURE_RADIUS_M, LATE_AFTER_S, MAX_LANDINGS, MetricSettings  # noqa: F401
 
-CAPTURE_RADIUS_M = 0.05
 ERROR_SIGNALS = {"e_x": "m", "e_y": "m", "e_theta": "rad"}
 
 
@@ -32,16 +40,37 @@ def capture_time_s(t_s, position_error_m, radius_m: float = CAPTURE_RADIUS_M) ->
     return None if last == len(t_s) - 1 else float(t_s[last + 1])
 
 
-def run_metrics(result: SimResult, *, after_s: float = 10.0) -> dict[str, float | None]:
-    """Metrics of one run.
+def landing_windows(n: int, landing_steps) -> list[tuple[int, int]]:
+    """``[(first, end), …]``: the samples from each landing to the next one (or the end), for
+    the first :data:`MAX_LANDINGS` landings that happen within the ``n`` samples."""
+    steps = list(landing_steps)
+    out = []
+    for j, k in enumerate(steps[:MAX_LANDINGS]):
+        if k < n:
+            out.append((int(k), int(min(n, steps[j + 1] if j + 1 < len(steps) else n))))
+    return out
 
-    For each of ``e_x, e_y, e_θ`` (robot frame, Eq 20): ``IAE = ∫|e|dt``, ``ISE = ∫e²dt``,
-    ``ITAE = ∫t|e|dt``, ``RMS``, ``max |e|``. Then ``max_position_error_after_10s_m``;
-    ``capture_time_s`` (position error below 5 cm from then on; ``None`` if never); peak
-    and RMS wheel torque [N m]; electrical energy drawn ``∫ Σ u_j i_j dt`` [J] (net: energy
-    fed back by the motors counts negative; ``None`` for ideal-torque drives).
+
+def run_metrics(result: SimResult, settings: MetricSettings = MetricSettings()) -> dict[str, float | None]:
+    """Metrics of one run (``None`` where a metric does not exist or is not finite).
+
+    For each of ``e_x, e_y, e_θ`` (robot frame, Eq 20, of the true pose): ``IAE = ∫|e|dt``,
+    ``ISE = ∫e²dt``, ``ITAE = ∫t|e|dt``, ``RMS``, ``max |e|``. Then
+    ``max_position_error_late_m`` (after ``settings.late_after_s``); ``capture_time_s``
+    (position error below ``settings.capture_radius_m`` from then on; ``None`` if never);
+    peak and RMS wheel torque [N m]; ``electrical_energy_j``, the net energy drawn from the
+    supply ``∫ Σ u_j i_j dt`` (energy fed back counts negative), and ``copper_loss_j``,
+    ``∫ Σ R_a i_j² dt`` (``None`` for ideal-torque drives); the fractions of samples at the
+    supply (or torque) limit and in the command limiter; ``control_total_variation_v_per_s``,
+    ``Σ_k |u_j[k] − u_j[k−1]|`` per wheel per second of run (how much the input chatters;
+    V/s, or N m/s for torque drives). For each payload landing ``p`` (up to
+    :data:`MAX_LANDINGS`), over the samples from it to the next landing or the end:
+    ``payload{p}_max_position_error_m`` and ``payload{p}_recovery_time_s``, the time from
+    the landing until the error stays below the capture radius (0 if it never left it,
+    ``None`` if it had not come back by the window's end).
     """
     t = result.t_s
+    n = len(t)
     out: dict[str, float | None] = {}
     for name in ERROR_SIGNALS:
         e = result[name]
@@ -51,18 +80,33 @@ def run_metrics(result: SimResult, *, after_s: float = 10.0) -> dict[str, float 
         out[f"{name}_rms"] = float(np.sqrt(np.mean(e * e)))
         out[f"{name}_max"] = float(np.max(np.abs(e)))
     pe = result["position_error"]
-    late = t >= after_s - 1e-9
-    out["max_position_error_after_10s_m"] = float(np.nanmax(pe[late])) if late.any() and result.ok else None
+    late = t >= settings.late_after_s - 1e-9
+    out["max_position_error_late_m"] = float(np.nanmax(pe[late])) if late.any() and result.ok else None
     # a run cut short by divergence has not captured anything, whatever its last samples say
-    out["capture_time_s"] = capture_time_s(t, pe) if result.ok else None
+    out["capture_time_s"] = capture_time_s(t, pe, settings.capture_radius_m) if result.ok else None
     for wheel in ("R", "L"):
         tau = result[f"tau_{wheel}"]
         out[f"tau_{wheel}_peak_nm"] = float(np.max(np.abs(tau)))
         out[f"tau_{wheel}_rms_nm"] = float(np.sqrt(np.mean(tau * tau)))
-    out["electrical_energy_j"] = _trapz(result["power"], t) if "power" in result.signals else None
+    dc = "electrical_energy" in result.signals and "i_R" in result.signals
+    out["electrical_energy_j"] = float(result["electrical_energy"][-1]) if dc else None
+    out["copper_loss_j"] = float(result["copper_loss"][-1]) if dc else None
     out["supply_saturated_fraction"] = float(np.mean(
         np.maximum(np.abs(result["u_R"]), np.abs(result["u_L"]))
         >= result.meta["plant"].input_limit * (1 - 1e-9)))
+    out["command_limited_fraction"] = (float(np.mean(result["command_limited"]))
+                                       if "command_limited" in result.signals else 0.0)
+    span = float(t[-1] - t[0]) if n > 1 else 0.0
+    variation = float(np.sum(np.abs(np.diff(result["u_R"]))) + np.sum(np.abs(np.diff(result["u_L"]))))
+    out["control_total_variation_v_per_s"] = 0.5 * variation / span if span > 0 else None
+    if result.ok:
+        for p, (first, end) in enumerate(landing_windows(n, result.meta.get("landing_steps", ())), 1):
+            w = pe[first:end]
+            out[f"payload{p}_max_position_error_m"] = float(np.max(w))
+            outside = np.flatnonzero(w >= settings.capture_radius_m)
+            out[f"payload{p}_recovery_time_s"] = (
+                0.0 if outside.size == 0 else None if first + outside[-1] == end - 1
+                else float(t[first + outside[-1] + 1] - t[first]))
     for key, value in out.items():
         if value is not None and not math.isfinite(value):
             out[key] = None
@@ -78,7 +122,10 @@ def _error_units() -> dict[str, str]:
 
 
 METRIC_UNITS = {
-    **_error_units(), "max_position_error_after_10s_m": "m", "capture_time_s": "s",
+    **_error_units(), "max_position_error_late_m": "m", "capture_time_s": "s",
     "tau_R_peak_nm": "N m", "tau_R_rms_nm": "N m", "tau_L_peak_nm": "N m", "tau_L_rms_nm": "N m",
-    "electrical_energy_j": "J", "supply_saturated_fraction": "-",
+    "electrical_energy_j": "J", "copper_loss_j": "J", "supply_saturated_fraction": "-",
+    "command_limited_fraction": "-", "control_total_variation_v_per_s": "V/s or N m/s",
+    **{f"payload{p}_{k}": u for p in range(1, MAX_LANDINGS + 1)
+       for k, u in (("max_position_error_m", "m"), ("recovery_time_s", "s"))},
 }

@@ -45,14 +45,25 @@ def save_figure(fig, path: Path, formats=("png",), dpi: int = 120) -> list[Path]
     return out
 
 
+def _note(fig, note: str | None, floor: float) -> float:
+    """Write ``note`` (the version and the parameters' provenance) along the bottom of
+    ``fig``, wrapped to its width; returns the fraction of the height to keep free for it
+    (at least ``floor``)."""
+    if not note:
+        return 0.0
+    fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom", wrap=True)
+    width_pt, height_pt = fig.get_size_inches() * 72.0
+    lines = max(1, -(-int(len(note) * 3.4) // int(width_pt * 0.97)))     # about 3.4 pt a character
+    return max(floor, (lines * 8.0 + 3.0) / height_pt)
+
+
 def _finish(fig, ax, path: Path, payload_s: float | None, note: str | None, formats=("png",)) -> list[Path]:
     if payload_s is not None:
         ax.axvline(payload_s, color="tab:green", ls=":", lw=1.5, label=f"payload lands ({payload_s:g} s)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    if note:
-        fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom")
-    fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
+    bottom = _note(fig, note, 0.03)
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     return save_figure(fig, path, formats)
 
 
@@ -187,9 +198,8 @@ def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: st
             ax.legend(loc="best", fontsize=7)
         axes[-1, 0].set_xlabel("t [s]")
         axes[0, 0].set_title(f"{name} - {title}" + (" (dotted: payload events)" if events else ""))
-        if note:
-            fig.text(0.01, 0.005, note, fontsize=6.5, color="0.35")
-        fig.tight_layout(rect=(0, 0.02 if note else 0, 1, 1))
+        bottom = _note(fig, note, 0.02)
+        fig.tight_layout(rect=(0, bottom, 1, 1))
         paths += save_figure(fig, out_dir / f"{name}.png", formats, dpi=110)
     tick(len(which), len(which))
     return paths

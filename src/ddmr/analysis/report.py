@@ -37,7 +37,7 @@ _KINDS = {"iae": "IAE ∫|e|dt", "ise": "ISE ∫e²dt", "itae": "ITAE ∫t|e|dt"
 #: (metrics.json key, row label, better): "min" marks the smallest value as best; None marks nothing.
 METRIC_ROWS = [
     *[(f"{e}_{k}", f"{name} {_KINDS[k]}", "min") for e, name in _ERROR_NAMES.items() for k in _KINDS],
-    ("max_position_error_after_10s_m", "max position error after 10 s", "min"),
+    ("max_position_error_late_m", "max position error in the late window (metrics.late_after_s)", "min"),
     ("capture_time_s", "capture time (error < 5 cm for good; – = never)", "min"),
     ("tau_R_peak_nm", "peak |τ_R|", "min"), ("tau_L_peak_nm", "peak |τ_L|", "min"),
     ("tau_R_rms_nm", "RMS τ_R", "min"), ("tau_L_rms_nm", "RMS τ_L", "min"),
@@ -159,15 +159,17 @@ def _disturbances(s: dict) -> str:
 def scenario_rows(runs) -> list[tuple[str, list[str]]]:
     """(row label, one cell per run) of the scenario table."""
     rows = {"status": [], "robot": [], "actuator": [], "trajectory": [], "controller": [],
-            "kinematic gains": [], "velocity-loop gains": [], "disturbances": [], "simulation": []}
+            "kinematic gains": [], "velocity-loop gains": [], "disturbances": [], "simulation": [],
+            "warnings": []}
     for r in runs:
         s = r.scenario
         status = r.meta.get("status", r.metrics.get("status", "?"))
         rows["status"].append(status + (f": {r.meta['reason']}" if r.meta.get("reason") else ""))
         rows["robot"].append(_symbols(s.get("robot", {}), _ROBOT))
         act = s.get("actuator", {})
-        rows["actuator"].append("DC motors: " + _symbols(s.get("motors", {}), _MOTORS) if act.get("kind", "dc") == "dc"
-                                else f"ideal torque drives, limit {act.get('torque_limit_nm', '?')} N m")
+        rows["actuator"].append(("DC motors: " + _symbols(s.get("motors", {}), _MOTORS) if act.get("kind", "dc") == "dc"
+                                 else f"ideal torque drives, limit {act.get('torque_limit_nm', '?')} N m")
+                                + _provenance(r.meta))
         traj = s.get("trajectory", {})
         rows["trajectory"].append(f"{traj.get('kind', '?')}: " + _kv(traj, skip=("kind", "points_m"))
                                   + (f", {len(traj['points_m'])} waypoints" if "points_m" in traj else ""))
@@ -180,8 +182,33 @@ def scenario_rows(runs) -> list[tuple[str, list[str]]]:
         rows["simulation"].append(
             f"{sim.get('mode', '?')} controller, {sim.get('duration_s', 0):g} s, control period "
             f"{1e3 * sim.get('control_period_s', 0):g} ms, {sim.get('integrator', '?')} × "
-            f"{sim.get('substeps', '?')} substeps, initial pose {_g(sim.get('initial_pose', []))}, seed {sim.get('seed', 0)}")
+            f"{_substeps(sim, r.meta)} substeps, initial pose {_g(sim.get('initial_pose', []))}, seed {sim.get('seed', 0)}")
+        warnings = r.meta.get("warnings") or []
+        rows["warnings"].append(" ".join(f"({i}) {w}." for i, w in enumerate(warnings, 1)) if warnings else "none")
     return list(rows.items())
+
+
+def _substeps(sim: dict, meta) -> str:
+    """``4``, or ``auto (4)`` where the scenario left the count to ddmr."""
+    used = meta.get("substeps_used")
+    if sim.get("substeps") == "auto":
+        return f"auto ({used})" if used is not None else "auto"
+    return str(sim.get("substeps", "?"))
+
+
+def _provenance(meta) -> str:
+    """Which actuator parameters the run's scenario did not set (ddmr's defaults, assumed),
+    and the real plant's mismatch factors, from ``metadata.json``."""
+    prov = meta.get("actuator_parameters")
+    if not isinstance(prov, dict):
+        return ""
+    table = {**_MOTORS, "torque_limit_nm": ("τ_max", "N m")}
+    assumed = [table.get(k, (k,))[0] for k in prov.get("assumed", []) if isinstance(k, str)]
+    text = f"; ASSUMED (not set, ddmr's defaults): {', '.join(assumed)}" if assumed else "; all set in the scenario"
+    mismatch = prov.get("mismatch") or {}
+    if isinstance(mismatch, dict) and mismatch:
+        text += "; real plant " + ", ".join(f"{table.get(k, (k,))[0]} ×{_g(v)}" for k, v in mismatch.items())
+    return text
 
 
 # ---------------------------------------------------------------- plots
@@ -350,7 +377,7 @@ tr.differs th{border-left:4px solid #e08a00}
 .holds{color:#17692e;font-weight:700;white-space:nowrap}.fails{color:#b3261e;font-weight:700;white-space:nowrap}
 .swatch{display:inline-block;width:.9em;height:.9em;border-radius:2px;margin-right:.35em;vertical-align:-.1em}
 .plot{background:#fff;border:1px solid #e3e3e3;margin:10px 0 4px;min-height:300px}
-.note{color:#8a5a00;font-size:.85em}ul.assume{font-size:.86em;color:#444}
+.note{color:#8a5a00;font-size:.85em}ul.assume{font-size:.86em;color:#444}ul.warnings{color:#8a5a00}
 """
 
 
@@ -430,6 +457,10 @@ def build_report(results: Results, *, title: str | None = None) -> str:
         if st.get("assumptions"):
             parts.append("<p>Assumptions (the paper leaves these open):</p><ul class='assume'>"
                          + "".join(f"<li>{_esc(a)}</li>" for a in st["assumptions"]) + "</ul>")
+    warned = [(r, w) for r in runs for w in (r.meta.get("warnings") or [])]
+    if warned:
+        parts.append("<h2>Warnings</h2><ul class='warnings'>"
+                     + "".join(f"<li><b>{_esc(r.label)}</b>: {_esc(w)}</li>" for r, w in warned) + "</ul>")
     parts += ["<h2>Scenarios</h2><p class='meta'>rows marked orange on the left differ between the runs; "
               "a row the runs share is one cell across</p>",
               _scenario_html(runs),

@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import __version__
 from ..control.gains import LOOPS, make_controller
-from ..model.params import MOTOR_ASSUMPTION_NOTE
+from ..model.params import MOTOR_ASSUMPTION_NOTE, describe_motor
 from ..scenario.build import build
 from ..scenario.load import load_scenario
 from ..scenario.model import Scenario
@@ -145,9 +145,9 @@ def check_claims(runs: dict[tuple[str, str], SimResult], metrics: dict) -> list[
     nom = [m["nominal", c] for c in LOOPS]
     add("Both controllers track the nominal path.",
         "max position error after 10 s: PID {}, SMC {}; capture (< 5 cm for good) at PID {}, SMC {}".format(
-            _fmt(nom[0]["max_position_error_after_10s_m"], "m"), _fmt(nom[1]["max_position_error_after_10s_m"], "m"),
+            _fmt(nom[0]["max_position_error_late_m"], "m"), _fmt(nom[1]["max_position_error_late_m"], "m"),
             _fmt(nom[0]["capture_time_s"], "s"), _fmt(nom[1]["capture_time_s"], "s")),
-        all(x["capture_time_s"] is not None and x["max_position_error_after_10s_m"] < CAPTURE_RADIUS_M for x in nom))
+        all(x["capture_time_s"] is not None and x["max_position_error_late_m"] < CAPTURE_RADIUS_M for x in nom))
 
     p, s = runs["nominal", "pid"], runs["nominal", "smc"]
     start = (_window_iae(p, 0, 2), _window_iae(s, 0, 2))
@@ -167,7 +167,7 @@ def check_claims(runs: dict[tuple[str, str], SimResult], metrics: dict) -> list[
     t_pay = runs["payload", "pid"].meta["payload"].time_s
     deg = {c: (_rms_after(runs["nominal", c], t_pay), _rms_after(runs["payload", c], t_pay))
            for c in LOOPS}
-    smc_late = m["payload", "smc"]["max_position_error_after_10s_m"]
+    smc_late = m["payload", "smc"]["max_position_error_late_m"]
     add("Under the payload PID degrades after 5 s while SMC keeps tracking.",
         "RMS position error after the payload ({:g} s), nominal -> payload: PID {:.3g} -> {:.3g} m, "
         "SMC {:.3g} -> {:.3g} m; SMC max error after 10 s with payload {}".format(
@@ -198,7 +198,7 @@ def metrics_table(records: list[dict]) -> str:
     cols = [("scenario", "scenario", "{}"), ("controller", "ctrl", "{}"),
             ("e_x_rms", "e_x rms [m]", "{:.4f}"), ("e_y_rms", "e_y rms [m]", "{:.4f}"),
             ("e_theta_rms", "e_th rms [rad]", "{:.4f}"),
-            ("max_position_error_after_10s_m", "max err>10s [m]", "{:.4f}"),
+            ("max_position_error_late_m", "max err>10s [m]", "{:.4f}"),
             ("capture_time_s", "capture [s]", "{:.3f}"), ("tau_R_peak_nm", "peak tau_R [Nm]", "{:.3f}"),
             ("tau_L_peak_nm", "peak tau_L [Nm]", "{:.3f}"), ("electrical_energy_j", "energy [J]", "{:.2f}"),
             ("supply_saturated_fraction", "sat frac", "{:.2f}")]
@@ -264,7 +264,7 @@ Assumptions (the paper leaves these open):
 With σ = α e + ė on X = (v, ω, v̇, ω̇) and the armature voltage as input (`input_level="voltage"`),
 the reaching law σ̇ = −Γ sgn σ with Γ = 55 needs |σ(0)|/Γ = {vlevel["sigma0"]:.0f}/55 ≈ {vlevel["sigma0"] / 55:.0f} s to reach the
 surface of the ω channel ({main.label}); until then σ stays nearly constant and the
-ω error settles near σ/α instead of 0. Max position error after 10 s: {_fmt(vlevel["metrics"]["max_position_error_after_10s_m"], "m")},
+ω error settles near σ/α instead of 0. Max position error after 10 s: {_fmt(vlevel["metrics"]["max_position_error_late_m"], "m")},
 RMS e_y {vlevel["metrics"]["e_y_rms"]:.3g} m. This is why ddmr's default SMC acts at the torque level.
 
 ## Files
@@ -274,6 +274,18 @@ RMS e_y {vlevel["metrics"]["e_y_rms"]:.3g} m. This is why ddmr's default SMC act
 - `runs/{{nominal,payload}}_{{pid,smc}}/`: each run of the main setting as a results directory (as `ddmr run` writes it).
 - `report.html`: all of it in one interactive page (`ddmr report`); `ddmr animate {{this directory}}` draws the runs driving.
 """
+
+
+def reproduction_warnings(directory: Path | str) -> list[str]:
+    """The warnings of the runs of a reproduction (their ``metadata.json``), each prefixed
+    with the run's directory, e.g. ``runs/nominal_pid: ...``."""
+    out = []
+    for scenario in SCENARIOS:
+        for loop in LOOPS:
+            path = Path(directory) / "runs" / f"{scenario}_{loop}" / "metadata.json"
+            if path.is_file():
+                out += [f"runs/{scenario}_{loop}: {w}" for w in json.loads(path.read_text()).get("warnings", [])]
+    return out
 
 
 def reproduce(out_dir: Path, gains: str = "paper", *, formats: tuple[str, ...] = ("png",),
@@ -305,7 +317,9 @@ def _reproduce_into(tmp: Path, name: str, gains: str, formats) -> tuple[list[dic
     other_records = _metric_records(other_runs, other_mets, gains, other)
     claims, other_claims = check_claims(runs, mets), check_claims(other_runs, other_mets)
 
-    note = f"ddmr {__version__}, {gains} gains. Motor parameters ASSUMED (the paper gives none, SPEC 1.4)."
+    motors = scenarios["nominal", "pid"].motors.model_dump()
+    note = (f"ddmr {__version__}, {gains} gains. Motors ASSUMED (the paper gives none, SPEC 1.4): "
+            f"{describe_motor(motors, short=True)}.")
     fig_dir = tmp / "figures"
     nominal = {c: runs["nominal", c] for c in LOOPS}
     payload = {c: runs["payload", c] for c in LOOPS}
@@ -325,9 +339,10 @@ def _reproduce_into(tmp: Path, name: str, gains: str, formats) -> tuple[list[dic
         assumptions=ASSUMPTIONS, units=METRIC_UNITS, runs=records, claims=claims)
     (tmp / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(records[0]), lineterminator="\n")
+    fields = list(dict.fromkeys(k for rec in records for k in rec))    # payload runs have more metrics
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
-    writer.writerows({k: ("" if v is None else v) for k, v in rec.items()} for rec in records)
+    writer.writerows({k: ("" if rec.get(k) is None else rec[k]) for k in fields} for rec in records)
     (tmp / "metrics.csv").write_text(buf.getvalue())
     (tmp / "reproduction.md").write_text(reproduction_markdown(
         gains, main, claims, records, other, other_claims, other_records, _voltage_level_smc(main)))

@@ -208,7 +208,8 @@ def _read_scenario(path: Path) -> dict:
 
 
 def _check_meta(path: Path, meta: dict) -> None:
-    """The keys of ``metadata.json`` that are read: status, reason, samples, t_end_s, diverged_at_s."""
+    """The keys of ``metadata.json`` that are read: status, reason, samples, t_end_s, diverged_at_s,
+    warnings and assumptions (lists of strings)."""
     if "status" not in meta:
         raise ResultsError(f"{path}: status: missing (expected \"ok\" or \"diverged\")")
     if meta["status"] not in ("ok", "diverged"):
@@ -224,6 +225,10 @@ def _check_meta(path: Path, meta: dict) -> None:
         value = meta.get(key)
         if value is not None and not (_is_number(value) and math.isfinite(value) and value >= 0):
             raise ResultsError(f"{path}: {key}: expected a finite number >= 0 [s], got {_shown(value)}")
+    for key in ("warnings", "assumptions"):
+        value = meta.get(key, [])
+        if not (isinstance(value, list) and all(isinstance(w, str) for w in value)):
+            raise ResultsError(f"{path}: {key}: expected a list of strings, got {_shown(value)}")
 
 
 def _check_metrics(path: Path, metrics: dict) -> None:

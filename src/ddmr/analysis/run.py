@@ -20,13 +20,13 @@ import numpy as np
 import tomli_w
 
 from .. import __version__
-from ..model.params import MOTOR_ASSUMPTION_NOTE
 from ..scenario.build import build
+from ..scenario.checks import actuator_provenance, provenance_note, resolved_substeps, run_warnings
 from ..scenario.model import FIGURES, Scenario
 from ..sim.engine import SIGNAL_UNITS
 from ..sim.result import SimResult
 from .outputs import Target, free_bytes, output_directory
-from .metrics import run_metrics
+from .metrics import MetricSettings, run_metrics
 from .plots import run_figures
 
 
@@ -116,14 +116,14 @@ def _gb(n: float) -> str:
 
 
 # Peak memory per logged sample, in 8-byte values: the kernel's log, its column copy with
-# the derived signals, the noise, the metric temporaries and the writers' blocks (about 50
-# values), and the reference with its temporaries while it is sampled (about 15 values per
+# the derived signals, the noise, the metric temporaries and the writers' blocks (about 70
+# values), and the reference with its temporaries while it is sampled (about 10 values per
 # reference row: one row per sample, or one per half integrator step in continuous mode).
-# Measured on this project's 2-core machine: 440-560 B/sample sampled, 1290 B/sample
+# Measured on this project's 2-core machine (36 signals): 660 B/sample sampled, 1140 B/sample
 # continuous (4 substeps), over a base of 270 MB (470 MB on a first run, while LLVM
 # compiles the kernels); the constants below are above those (tests/analysis/test_run_bounds.py).
-_SAMPLE_VALUES = 58
-_REF_ROW_VALUES = 18
+_SAMPLE_VALUES = 74
+_REF_ROW_VALUES = 12
 _BASE_MEMORY = 520 * 2**20          # the interpreter, numpy, numba, and compiling the kernels
 _CSV_BYTES_PER_VALUE = 18.5         # a ".17g" number and its comma (17.4 measured)
 _PARQUET_BYTES_PER_VALUE = 8.5      # at most a float64 and its share of the metadata (4 measured)
@@ -133,7 +133,7 @@ def estimate_run(scenario: Scenario) -> RunEstimate:
     """:class:`RunEstimate` of ``scenario`` (from its duration, period, mode and outputs)."""
     sim = scenario.simulation
     samples = int(round(sim.duration_s / sim.control_period_s)) + 1
-    ref_rows = 2 * sim.substeps if sim.mode == "continuous" else 1
+    ref_rows = 2 * resolved_substeps(scenario) if sim.mode == "continuous" else 1
     memory = 8 * samples * (_SAMPLE_VALUES + ref_rows * _REF_ROW_VALUES) + _BASE_MEMORY
     signals = scenario.output.signals
     columns = len(SIGNAL_UNITS) if signals == "all" else len(set(signals) | {"t"})
@@ -191,14 +191,21 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
 
     ``progress(stage, done, total)`` is told how far the writing and the drawing are."""
     tick = progress or (lambda stage, done, total: None)
-    metrics = run_metrics(result) if len(result.t_s) > 1 else {}
+    metrics = run_metrics(result, MetricSettings(**scenario.metrics.model_dump())) if len(result.t_s) > 1 else {}
     meta = dict(ddmr_version=__version__, scenario=scenario.name, seed=scenario.simulation.seed,
                 status="ok" if result.ok else "diverged",
                 reason=None if result.ok else divergence_reason(result),
                 diverged_at_s=result.diverged_at_s, samples=int(len(result.t_s)),
                 t_end_s=float(result.t_s[-1]),
                 wall_time_s=wall_time_s, created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                python=platform.python_version(), assumptions=[MOTOR_ASSUMPTION_NOTE])
+                python=platform.python_version())
+    # provenance: the actuator's parameters, which the scenario set and which are ddmr's
+    # (assumed) defaults; the integrator steps as set ("auto") and as used
+    provenance = actuator_provenance(scenario)
+    meta.update(metric_settings=scenario.metrics.model_dump(),
+                substeps=scenario.simulation.substeps, substeps_used=int(result.meta["substeps"]),
+                actuator_parameters=provenance, assumptions=[provenance_note(provenance)],
+                warnings=run_warnings(scenario, metrics, diverged=not result.ok))
     tmp = Path(directory)
     (tmp / "scenario.toml").write_text(resolved_toml(scenario))
     files = ["scenario.toml"]
@@ -210,7 +217,7 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     if which and len(result.t_s) > 1:
         title = ", ".join(filter(None, [scenario.name, f"KBBC + {result.meta['controller'].name.upper()}"]))
         figs = run_figures(result, tmp / "figures", which, title=title, formats=formats,
-                           note=f"ddmr {__version__}. {MOTOR_ASSUMPTION_NOTE}",
+                           note=f"ddmr {__version__}. {provenance_note(provenance, short=True)}",
                            progress=lambda done, total: tick("drawing the figures", done, total))
         files += [f"figures/{p.name}" for p in figs]
     meta["files"] = files + ["metadata.json"]
@@ -219,15 +226,20 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
 
 
 def summary_table(metrics: dict, meta: dict) -> str:
+    windows = meta.get("metric_settings") or {"late_after_s": 10.0, "capture_radius_m": 0.05}
     keys = [("e_x_rms", "e_x rms [m]"), ("e_y_rms", "e_y rms [m]"), ("e_theta_rms", "e_theta rms [rad]"),
-            ("max_position_error_after_10s_m", "max position error after 10 s [m]"),
-            ("capture_time_s", "capture time (< 5 cm for good) [s]"),
+            ("max_position_error_late_m", f"max position error after {windows['late_after_s']:g} s [m]"),
+            ("capture_time_s", f"capture time (< {100 * windows['capture_radius_m']:g} cm for good) [s]"),
             ("tau_R_peak_nm", "peak tau_R [N m]"), ("tau_L_peak_nm", "peak tau_L [N m]"),
             ("electrical_energy_j", "electrical energy [J]"),
-            ("supply_saturated_fraction", "fraction of samples at the supply limit")]
+            ("supply_saturated_fraction", "fraction of samples at the supply limit"),
+            ("command_limited_fraction", "fraction of samples in the command limiter")]
     width = max(len(h) for _, h in keys)
     lines = [f"{'status'.ljust(width)}  {meta['status']}"]
     for k, h in keys:
         v = metrics.get(k)
         lines.append(f"{h.ljust(width)}  {'-' if v is None else format(v, '.5g')}")
+    if meta.get("substeps_used") is not None:
+        how = " (auto)" if meta.get("substeps") == "auto" else ""
+        lines.append(f"{'integrator steps per control period'.ljust(width)}  {meta['substeps_used']}{how}")
     return "\n".join(lines)

@@ -63,7 +63,7 @@ from .outputs import atomic_file, output_directory, read_manifest
 #: the hidden temporaries of a write that was killed included.
 SWEEP_PATTERNS = ("chunks/*.npz", "chunks/.*.partial", ".*.partial", "figures/.*.partial", "runs.csv",
                   "runs.parquet", "summary.json", "metadata.json", "figures/*.png")
-KEY_METRICS = ("max_position_error_after_10s_m", "capture_time_s", "e_y_rms", "tau_R_peak_nm",
+KEY_METRICS = ("max_position_error_late_m", "capture_time_s", "e_y_rms", "tau_R_peak_nm",
                "electrical_energy_j")
 DEFAULT_CHUNK_SIZE = 256
 FINGERPRINT = "fingerprint.json"
@@ -725,7 +725,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         col = columns[key]
         x = np.asarray(col.data[pick]) if col.values is None else np.asarray(col.values, dtype=float)[col.data[pick]]
         fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
-        for ax, metric in zip(axes, ("max_position_error_after_10s_m", "e_y_rms")):
+        for ax, metric in zip(axes, ("max_position_error_late_m", "e_y_rms")):
             for loop, m in per_loop.items():
                 ax.plot(x, m[metric][pick], ".", ms=3, alpha=0.6, label=f"KBBC + {loop.upper()}")
             ax.set_xlabel(key)
@@ -740,9 +740,9 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
 
 def summary_table(summary: dict) -> str:
     lines = [f"{'controller':>10}  {'runs':>6}  {'captured':>8}  {'diverged':>8}  "
-             f"{'max err>10s p50 [m]':>20}  {'p95 [m]':>10}"]
+             f"{'max err late p50 [m]':>20}  {'p95 [m]':>10}"]
     for loop, s in summary.items():
-        e = s["max_position_error_after_10s_m"] or {}
+        e = s["max_position_error_late_m"] or {}
         lines.append(f"{loop:>10}  {s['runs']:>6}  {s['captured_fraction']:>8.3f}  {s['diverged_fraction']:>8.3f}  "
                      f"{e.get('p50', float('nan')):>20.4g}  {e.get('p95', float('nan')):>10.4g}")
     return "\n".join(lines)

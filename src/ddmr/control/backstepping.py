@@ -64,6 +64,17 @@ def wrap_angle(a):
 
 
 @jit_inline
+def tracking_errors(x, y, theta, ref):
+    """``(e_x, e_y, e_θ)`` of the pose ``(x, y, θ)`` against the reference ``ref``
+    (``x_r, y_r, θ_r, …``): the position error in the robot frame and the wrapped heading
+    error (paper Eq 20, SPEC §3.1)."""
+    dx = ref[0] - x
+    dy = ref[1] - y
+    s, c = sincos(theta)
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref[2] - theta)
+
+
+@jit_inline
 def backstepping(x, y, theta, v, omega, ref, k1, k2, k3):
     """Errors, commands and their time derivatives.
 
@@ -74,12 +85,7 @@ def backstepping(x, y, theta, v, omega, ref, k1, k2, k3):
 
     Returns ``(e_x, e_y, e_θ, v_c, ω_c, v̇_c, ω̇_c, V)``.
     """
-    dx = ref[0] - x
-    dy = ref[1] - y
-    s, c = sincos(theta)
-    ex = c * dx + s * dy
-    ey = -s * dx + c * dy
-    eth = wrap_angle(ref[2] - theta)
+    ex, ey, eth = tracking_errors(x, y, theta, ref)
     vr, wr, vdr, wdr = ref[3], ref[4], ref[5], ref[6]
     se, ce = sincos(eth)
     vc = vr * ce + k1 * ex

@@ -90,18 +90,32 @@ class PIDVelocity(VelocityLoop):
                              f"tracking time T_t = sqrt(T_i T_d) of {t_t!r} s; set `tracking_time_s`.")
         return t_t
 
-    def shortest_time_constant_s(self) -> float:
-        """The smallest of ``τ_d`` and (with anti-windup and integral action) ``T_t`` [s]."""
-        taus = [self.derivative_filter_s]
+    def shortest_time_constant_s(self, *, named: bool = False):
+        """The smallest time constant of the filters in use [s]: ``τ_d`` (unless ``kd = 0`` on
+        both channels: the derivative filter is then unused) and, with anti-windup, ``T_t``
+        (infinite without integral action and an explicit ``tracking_time_s``); ``math.inf``
+        if none is in use. With ``named``, ``(τ, field)``: the field that sets it
+        (``"derivative_filter_s"`` or ``"tracking_time_s"``).
+
+        >>> PIDVelocity(linear=PIDGains(kp=1.0), angular=PIDGains(kp=1.0)).shortest_time_constant_s()
+        inf
+        """
+        taus = [(math.inf, "")]
+        if self.linear.kd > 0.0 or self.angular.kd > 0.0:
+            taus.append((self.derivative_filter_s, "derivative_filter_s"))
         if self.anti_windup:
-            taus += [self._tracking_time(g) for g in (self.linear, self.angular)]
-        return min(taus)
+            taus += [(self._tracking_time(g), "tracking_time_s") for g in (self.linear, self.angular)]
+        best = min(taus, key=lambda pair: pair[0])
+        return best if named else best[0]
 
     def kernel_params(self, nominal: Plant) -> dict[str, float]:
         aw = 1.0 if self.anti_windup else 0.0
         return dict(kp_v=self.linear.kp, ki_v=self.linear.ki, kd_v=self.linear.kd,
                     kp_w=self.angular.kp, ki_w=self.angular.ki, kd_w=self.angular.kd,
-                    tau_d=self.derivative_filter_s,
+                    # an unused derivative filter (kd = 0) stands still, whatever its τ_d
+                    # and the sample period: ż = (e − z)/∞ = 0, so it can never overflow
+                    tau_d=self.derivative_filter_s if (self.linear.kd > 0.0 or self.angular.kd > 0.0)
+                    else math.inf,
                     aw_v=aw / self._tracking_time(self.linear),
                     aw_w=aw / self._tracking_time(self.angular))
 

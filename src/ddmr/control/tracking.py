@@ -18,7 +18,12 @@ from .sliding_mode import SlidingModeVelocity, smc_law
 LOOP_PID = 0
 LOOP_SMC = 1
 N_CTRL_STATE = 8   # loop states 0-5; 6, 7: the previous (limited) v_c, ω_c
-INFO_LABELS = ("e_x", "e_y", "e_theta", "v_c", "omega_c", "sigma_1", "sigma_2", "lyapunov")
+#: What the controller reports at each sample: the errors it saw (on the measured pose),
+#: its commands, sliding surfaces, Lyapunov function, and 1 where the command limits changed
+#: ``(v_c, ω_c)`` (0 elsewhere).
+INFO_LABELS = ("e_x_measured", "e_y_measured", "e_theta_measured", "v_c", "omega_c", "sigma_1", "sigma_2",
+               "lyapunov", "command_limited")
+N_INFO = len(INFO_LABELS)
 
 
 class ControllerConsts(NamedTuple):
@@ -95,16 +100,25 @@ class TrackingController:
                                 u_max=nominal.input_limit, period=period_s, **extra,
                                 **self.velocity.kernel_params(nominal))
 
-    def sample_period_limit_s(self) -> float:
-        """Smallest filter or anti-windup time constant: a sampled loop's period must not exceed it
-        (forward Euler on ``ẋ = −x/τ`` is stable only for ``T < 2τ``; ``T <= τ`` keeps it monotone)."""
+    def sample_period_limit_s(self, *, named: bool = False):
+        """Smallest time constant of the filters in use (derivative filter, anti-windup,
+        equivalent-control and error filters): a sampled loop's period must not exceed it
+        (forward Euler on ``ẋ = −x/τ`` is stable only for ``T < 2τ``; ``T <= τ`` keeps it
+        monotone). A filter the law does not use (a PID with ``kd = 0``, SMC's error filter
+        unless ``error_rate="filter"`` at the voltage level) does not count; ``math.inf`` if
+        none is in use. With ``named``, ``(τ, field)``: the field of the velocity loop that sets it.
+
+        >>> TrackingController(velocity=SlidingModeVelocity()).sample_period_limit_s(named=True)
+        (0.005, 'equivalent_filter_s')
+        """
         v = self.velocity
         if isinstance(v, PIDVelocity):
-            return v.shortest_time_constant_s()
-        taus = [v.equivalent_filter_s]
+            return v.shortest_time_constant_s(named=named)
+        taus = [(v.equivalent_filter_s, "equivalent_filter_s")]
         if v.error_rate == "filter" and v.input_level == "voltage":
-            taus.append(v.error_filter_s)
-        return min(taus)
+            taus.append((v.error_filter_s, "error_filter_s"))
+        best = min(taus, key=lambda pair: pair[0])
+        return best if named else best[0]
 
 
 @jit_inline
@@ -134,18 +148,21 @@ def limit_commands(vc, wc, v_prev, w_prev, cc, pn):
 def controller_law(s, xc, ref, cc, pn):
     """The cascade on the measured state ``s`` and controller state ``xc`` (arrays or
     8-tuples): returns ``(u_R, u_L, ẋc, info)``, the raw wheel commands, the rates of the
-    controller state (an 8-tuple) and :data:`INFO_LABELS` (an 8-tuple). ``pn`` is the
+    controller state (an 8-tuple) and :data:`INFO_LABELS` (an N_INFO-tuple). ``pn`` is the
     nominal plant's :class:`PlantConsts`. Scalars in, scalars out, so that a loop over runs
     vectorises.
     """
     ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
         s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
     if cc.limits > 0.0:
-        vc, wc = limit_commands(vc, wc, xc[6], xc[7], cc, pn)
+        vl, wl = limit_commands(vc, wc, xc[6], xc[7], cc, pn)
+        limited = 1.0 if (vl != vc or wl != wc) else 0.0
+        vc, wc = vl, wl
         # the previous command, advanced exactly to this one by the sampled Euler update
         d6 = (vc - xc[6]) / cc.period
         d7 = (wc - xc[7]) / cc.period
     else:
+        limited = 0.0
         d6 = 0.0
         d7 = 0.0
     e_v = vc - s[V]
@@ -156,17 +173,17 @@ def controller_law(s, xc, ref, cc, pn):
         s_w = math.nan
     else:
         u_r, u_l, d0, d1, d2, d3, d4, d5, s_v, s_w = smc_law(s, e_v, e_w, vcd, wcd, xc, cc, pn)
-    return (u_r, u_l, (d0, d1, d2, d3, d4, d5, d6, d7), (ex, ey, eth, vc, wc, s_v, s_w, lyap))
+    return (u_r, u_l, (d0, d1, d2, d3, d4, d5, d6, d7), (ex, ey, eth, vc, wc, s_v, s_w, lyap, limited))
 
 
 @jit_inline
 def controller_eval(s, xc, ref, cc, pn, dxc, info):
     """:func:`controller_law`, writing the rates into ``dxc`` (8,) and the info into
-    ``info`` (8,); returns the raw wheel commands ``(u_R, u_L)``."""
+    ``info`` (N_INFO,); returns the raw wheel commands ``(u_R, u_L)``."""
     u_r, u_l, d, inf = controller_law(s, xc, ref, cc, pn)
     for j in range(N_CTRL_STATE):
         dxc[j] = d[j]
-    for j in range(8):
+    for j in range(N_INFO):
         info[j] = inf[j]
     return u_r, u_l
 

@@ -176,20 +176,106 @@ class MotorParams:
                 * self.supply_voltage_v / self.armature_resistance_ohm)
 
 
+#: ``(field, symbol, unit)`` of each :class:`MotorParams` field, in the order notes state them.
+MOTOR_SYMBOLS = (("armature_resistance_ohm", "R_a", "ohm"), ("armature_inductance_h", "L_a", "H"),
+                 ("torque_constant_nm_a", "K_t", "N m/A"), ("back_emf_constant_v_s_rad", "K_b", "V s/rad"),
+                 ("gear_ratio", "N", ""), ("gear_efficiency", "eta", ""), ("supply_voltage_v", "U_max", "V"),
+                 ("viscous_friction_nm_s_rad", "b", "N m s/rad"), ("rotor_inertia_kgm2", "J_m", "kg m^2"))
+
+
+def _motor_value(field: str, value: float, *, short: bool) -> str:
+    symbol, unit = next((s, u) for f, s, u in MOTOR_SYMBOLS if f == field)
+    if field == "armature_inductance_h":
+        value, unit = value * 1e3, "mH"
+    if short and unit not in ("ohm", "mH", "V"):
+        unit = ""
+    return f"{symbol}{' ' if short else ' = '}{value:g}{(' ' + unit) if unit else ''}"
+
+
+def describe_motor(values: dict, fields=None, *, short: bool = False) -> str:
+    """``values``' motor parameters (``fields``, default all) as ``R_a = 2.2 ohm, L_a = 2 mH, …``
+    (``short``: ``R_a 2.2 ohm, L_a 2 mH, K_t 0.0116, …``).
+
+    >>> describe_motor(dataclasses.asdict(MotorParams()), ["armature_inductance_h", "gear_ratio"])
+    'L_a = 2 mH, N = 30'
+    """
+    names = [f for f, _, _ in MOTOR_SYMBOLS if fields is None or f in set(fields)]
+    return ", ".join(_motor_value(f, values[f], short=short) for f in names)
+
+
+def motor_note(values: dict, assumed=(), *, factors: dict | None = None, short: bool = False) -> str:
+    """One sentence stating the motor parameters a run used and where they came from.
+
+    ``values``: every :class:`MotorParams` field and its value; ``assumed``: the fields the
+    scenario did not set (ddmr's defaults, which are assumptions: SPEC §1.4); ``factors``:
+    the model mismatch's factor of each field that differs from 1 (the real plant's value
+    is ``factor × value``). ``short``: the compact form for figure footers.
+
+    >>> motor_note(dataclasses.asdict(MotorParams(supply_voltage_v=24.0)),
+    ...            assumed=["gear_efficiency", "viscous_friction_nm_s_rad", "rotor_inertia_kgm2"], short=True)
+    'Motors: R_a 2.2 ohm, L_a 2 mH, K_t 0.0116, K_b 0.0116, N 30, U_max 24 V (scenario); ASSUMED (not set): eta 1, b 0, J_m 0.'
+    """
+    fields = [f for f, _, _ in MOTOR_SYMBOLS]
+    given = [f for f in fields if f not in set(assumed)]
+    guessed = [f for f in fields if f in set(assumed)]
+    defaults = dataclasses.asdict(MotorParams())
+    text = lambda names: describe_motor(values, names, short=short)  # noqa: E731
+    if not given:
+        note = (f"Motors: {text(guessed)}, ASSUMED (not set; ddmr's defaults: the paper gives no motor data)"
+                if short else
+                f"Motor parameters are ASSUMED (none set in the scenario; ddmr's defaults, SPEC section 1.4: "
+                f"the paper gives no motor data): {text(guessed)}")
+    else:
+        as_defaults = all(values[f] == defaults[f] for f in given)
+        if short:
+            note = f"Motors: {text(given)} ({'scenario = ddmr ASSUMED defaults' if as_defaults else 'scenario'})"
+            if guessed:
+                note += f"; ASSUMED (not set): {text(guessed)}"
+        else:
+            note = f"Motor parameters used: {text(given)}, as set in the scenario"
+            if as_defaults:
+                note += (" (ddmr's default motor, itself an ASSUMPTION: SPEC section 1.4; "
+                         "the paper gives no motor data)")
+            if guessed:
+                note += f"; not set, so ddmr's ASSUMED defaults: {text(guessed)}"
+    if factors:
+        shown = ", ".join(f"{next(s for f2, s, _ in MOTOR_SYMBOLS if f2 == f)} x{factors[f]:g}"
+                          for f in fields if f in factors)
+        note += f"; the real plant scales {shown} (disturbances.mismatch)"
+    return note + "."
+
+
+LANDINGS = ("with_robot", "at_rest")
+
+
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class Payload:
     """A point mass put on the chassis at ``time_s``; the controller is not told.
 
     ``offset_m`` places it that far ahead of the chassis' centre of mass (along the robot's
-    x axis; default 0, at the centre of mass). Velocities are continuous through the event
-    (the mass is placed moving with the robot).
+    x axis; default 0, at the centre of mass).
+
+    ``landing`` says how it arrives:
+
+    - ``"with_robot"`` (default, the paper's Simulink model, which switches the mass): the
+      payload moves with the robot as it lands, so ``v`` and ``ω`` are continuous;
+    - ``"at_rest"``: it is dropped from rest, an inelastic impact. The ground's impulses
+      act along the constraints (no lateral slip, rolling), so they do no work along the
+      body velocities, and the motors' torques are finite: the generalized momenta
+      ``M_v v`` and ``M_ω ω`` of robot and payload together are conserved, the payload's
+      own being 0. The kinetic energy ``½ M_v v² + ½ M_ω ω²`` is diagonal in ``(v, ω)``
+      (SPEC §1.2, the point mass included), so ``v⁺ = (M_v / M_v') v⁻`` and
+      ``ω⁺ = (M_ω / M_ω') ω⁻``, primes after the landing.
     """
 
     mass_kg: float = 1.0
     time_s: float = 5.0
     offset_m: float = 0.0
+    landing: str = "with_robot"
 
     def __post_init__(self) -> None:
         _check(self, "mass_kg", nonneg=True, unit="kg")
         _check(self, "time_s", nonneg=True, unit="s")
         _check(self, "offset_m", unit="m")
+        if self.landing not in LANDINGS:
+            raise ValueError(f"`landing` must be one of {LANDINGS}, got {self.landing!r}.")

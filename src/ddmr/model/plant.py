@@ -4,8 +4,12 @@ State (named by :data:`STATE_LABELS`)::
 
     s = (x_m, y_m, theta_rad, v_m_s, omega_rad_s, i_R_a, i_L_a)
 
-Inside the kernels an eighth entry, the odometer ``∫ v dt`` [m], rides along: with ``θ``
-it gives the wheel angles ``φ_R,L = (odo ± L θ)/R`` that encoders measure.
+Inside the kernels three more entries ride along: the odometer ``∫ v dt`` [m], which
+with ``θ`` gives the wheel angles ``φ_R,L = (odo ± L θ)/R`` that encoders measure, and two
+energies integrated with the motion, over each hold interval of the input: the electrical
+energy drawn from the supply ``∫ Σ_j u_j i_j dt`` [J] (``u_j`` the saturated voltage;
+net: energy fed back counts negative) and the copper loss ``∫ Σ_j R_a i_j² dt`` [J]. (For
+ideal-torque drives both stay 0.)
 
 With :class:`DCMotors` the input is the pair of armature voltages ``(u_R, u_L)`` [V],
 saturated at ``±U_max``. With :class:`IdealTorque` (a current-controlled drive) the input
@@ -26,10 +30,11 @@ from .kinematics import pose_rates, wheel_speeds
 from .motor import current_rate, saturate
 from .params import MotorParams, RobotParams, _check
 
-X, Y, THETA, V, OMEGA, I_R, I_L, ODO = range(8)
+X, Y, THETA, V, OMEGA, I_R, I_L, ODO, ENERGY, COPPER = range(10)
 STATE_LABELS = ("x", "y", "theta", "v", "omega", "i_R", "i_L")
 STATE_UNITS = ("m", "m", "rad", "m/s", "rad/s", "A", "A")
-N_STATE = 8     # kernel state: the 7 above and the odometer
+N_STATE = 10    # kernel state: the 7 above, the odometer and the two energies
+N_MEASURED = 8  # the entries a controller may see (the energies are no measurement)
 
 ACTUATOR_DC = 0
 ACTUATOR_TORQUE = 1
@@ -157,14 +162,16 @@ def wheel_drive_torques(i_r, i_l, u_r, u_l, c):
 
 @jit_inline
 def drive_torques(s, u, c):
-    """:func:`wheel_drive_torques` of a kernel state ``s`` (8,) and command ``u`` (2,)."""
+    """:func:`wheel_drive_torques` of a kernel state ``s`` and command ``u`` (2,)."""
     return wheel_drive_torques(s[I_R], s[I_L], u[0], u[1], c)
 
 
 @jit_inline
 def plant_rates(s, u_r, u_l, c):
-    """``ds/dt`` of the kernel state ``s`` (an 8-tuple) for the raw command ``(u_r, u_l)``,
-    held; saturation (``±c.u_max``) is applied here. Returns an 8-tuple.
+    """``ds/dt`` of the kernel state ``s`` (an N_STATE-tuple) for the raw command
+    ``(u_r, u_l)``, held; saturation (``±c.u_max``) is applied here. Returns an
+    N_STATE-tuple: the rates of the state, of the odometer (``v``), of the electrical
+    energy (``Σ u_j i_j`` [W]) and of the copper loss (``Σ R_a i_j²`` [W]).
 
     Plain arithmetic on scalars (:func:`ddmr._vecmath.sincos` for the heading), so that
     the batch engine's loop over runs compiles to SIMD code.
@@ -174,19 +181,25 @@ def plant_rates(s, u_r, u_l, c):
     v_dot, omega_dot = body_accelerations(s[V], s[OMEGA], tau_r - c.b * w_r, tau_l - c.b * w_l, c)
     x_dot, y_dot, theta_dot = pose_rates(s[THETA], s[V], s[OMEGA])
     if c.actuator == ACTUATOR_DC:
-        di_r = current_rate(saturate(u_r, c.u_max), s[I_R], w_r, c)
-        di_l = current_rate(saturate(u_l, c.u_max), s[I_L], w_l, c)
+        ua_r = saturate(u_r, c.u_max)
+        ua_l = saturate(u_l, c.u_max)
+        di_r = current_rate(ua_r, s[I_R], w_r, c)
+        di_l = current_rate(ua_l, s[I_L], w_l, c)
+        power = ua_r * s[I_R] + ua_l * s[I_L]
+        copper = c.R_a * (s[I_R] * s[I_R] + s[I_L] * s[I_L])
     else:
         di_r = 0.0
         di_l = 0.0
-    return x_dot, y_dot, theta_dot, v_dot, omega_dot, di_r, di_l, s[V]
+        power = 0.0
+        copper = 0.0
+    return x_dot, y_dot, theta_dot, v_dot, omega_dot, di_r, di_l, s[V], power, copper
 
 
 @jit_inline
 def plant_rhs(s, u, c, out):
-    """Write ``ds/dt`` of the kernel state (8,) into ``out`` for the input ``u`` (2,), held
-    (the array form of :func:`plant_rates`)."""
-    d = plant_rates((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]), u[0], u[1], c)
+    """Write ``ds/dt`` of the kernel state (N_STATE,) into ``out`` for the input ``u`` (2,),
+    held (the array form of :func:`plant_rates`)."""
+    d = plant_rates((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9]), u[0], u[1], c)
     for j in range(N_STATE):
         out[j] = d[j]
 
@@ -194,12 +207,14 @@ def plant_rhs(s, u, c, out):
 @jit_inline
 def _stage(y, h, k):
     return (y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3],
-            y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7])
+            y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7],
+            y[8] + h * k[8], y[9] + h * k[9])
 
 
 @jit_inline
 def _scaled(a, k):
-    return (a * k[0], a * k[1], a * k[2], a * k[3], a * k[4], a * k[5], a * k[6], a * k[7])
+    return (a * k[0], a * k[1], a * k[2], a * k[3], a * k[4], a * k[5], a * k[6], a * k[7],
+            a * k[8], a * k[9])
 
 
 _B1, _B2 = 1.0 / 6.0, 1.0 / 3.0
@@ -208,7 +223,7 @@ _B1, _B2 = 1.0 / 6.0, 1.0 / 3.0
 @jit_inline
 def plant_rk4_step(s, u_r, u_l, c, h):
     """One classical RK4 step [s] of the plant alone, the command held; ``s`` and the
-    result are 8-tuples.
+    result are N_STATE-tuples.
 
     The same floating-point operations, in the same order, as the generic Butcher-tableau
     step of :mod:`ddmr.sim.integrators` with ``"rk4"`` (``tests/model`` checks it bit for
@@ -225,7 +240,9 @@ def plant_rk4_step(s, u_r, u_l, c, h):
            _B1 * k1[4] + _B2 * k2[4] + _B2 * k3[4] + _B1 * k4[4],
            _B1 * k1[5] + _B2 * k2[5] + _B2 * k3[5] + _B1 * k4[5],
            _B1 * k1[6] + _B2 * k2[6] + _B2 * k3[6] + _B1 * k4[6],
-           _B1 * k1[7] + _B2 * k2[7] + _B2 * k3[7] + _B1 * k4[7])
+           _B1 * k1[7] + _B2 * k2[7] + _B2 * k3[7] + _B1 * k4[7],
+           _B1 * k1[8] + _B2 * k2[8] + _B2 * k3[8] + _B1 * k4[8],
+           _B1 * k1[9] + _B2 * k2[9] + _B2 * k3[9] + _B1 * k4[9])
     return _stage(s, h, acc)
 
 

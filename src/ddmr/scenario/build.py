@@ -6,8 +6,6 @@ import dataclasses
 import math
 from typing import Any
 
-import numpy as np
-
 from ..control.backstepping import Backstepping
 from ..control.pid import PIDGains, PIDVelocity
 from ..control.sliding_mode import SlidingModeVelocity
@@ -15,8 +13,10 @@ from ..control.tracking import TrackingController
 from ..model.params import MotorParams, Payload, RobotParams
 from ..model.plant import DCMotors, IdealTorque, Plant
 from ..sim.disturbances import CommandLimits, Disturbances, MeasurementNoise
-from ..trajectory import Circle, FigureEight, Line, SineThenLine, Waypoints
-from .model import Scenario
+from ..sim.windows import MetricSettings
+from ..trajectory import Circle, FigureEight, Line, SineThenLine
+from .checks import MAX_SUBSTEPS, auto_substeps_problem, step_modes, substeps_needed, substeps_problem
+from .model import AUTO_SETTLING_S, Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,6 +29,7 @@ class RunSpec:
     trajectory: Any
     disturbances: Disturbances
     sim_kwargs: dict
+    metrics: MetricSettings = MetricSettings()
 
     def simulate(self, progress=None):
         """:func:`ddmr.simulate` of this run; ``progress(samples_done, samples_total)``."""
@@ -47,9 +48,9 @@ def _guard(key: str, make):
 
 
 def _trajectory(t):
-    args = t.model_dump(exclude={"kind"})
     if t.kind == "waypoints":
-        return Waypoints(points_m=np.array(t.points_m, dtype=float), speed_m_s=t.speed_m_s)
+        return t.make()            # equal tables share one object (and compare equal anyway)
+    args = t.model_dump(exclude={"kind"})
     return {"sine_then_line": SineThenLine, "line": Line, "circle": Circle,
             "figure_eight": FigureEight}[t.kind](**args)
 
@@ -62,6 +63,25 @@ def _velocity_loop(c):
         return PIDVelocity(linear=linear, angular=angular, derivative_filter_s=p.derivative_filter_s,
                            anti_windup=p.anti_windup, tracking_time_s=p.tracking_time_s)
     return SlidingModeVelocity(**c.smc.model_dump())
+
+
+def _substeps(s: Scenario, real: Plant, controller, trajectory, duration, dist) -> tuple[int, list[str]]:
+    """``simulation.substeps`` resolved (``"auto"``: the fewest steps that resolve every mode
+    of the real plant, :mod:`ddmr.scenario.checks`), and the problems with it (a number too
+    small for the plant)."""
+    sim = s.simulation
+    try:
+        modes = step_modes(real, dist.payloads, controller, loop=s.controller.velocity_loop,
+                           continuous=sim.mode == "continuous", trajectory=trajectory, duration_s=duration)
+    except ArithmeticError as exc:       # numbers at the edge of the floats (R = 1e-200 ...)
+        return 1, [f"robot: these values give no finite plant constants (M_v = m + 2 I_w/R^2, ...): "
+                   f"{exc}; check robot.wheel_radius_m and the masses and inertias"]
+    if sim.substeps == "auto":
+        problem = auto_substeps_problem(modes, sim.control_period_s, sim.integrator)
+        n = substeps_needed(modes, sim.control_period_s, sim.integrator)
+        return (min(n, MAX_SUBSTEPS) if problem else n), [problem] if problem else []
+    problem = substeps_problem(sim.substeps, modes, sim.control_period_s, sim.integrator)
+    return sim.substeps, [problem] if problem else []
 
 
 def build(s: Scenario) -> RunSpec:
@@ -106,14 +126,27 @@ def build(s: Scenario) -> RunSpec:
     sim = s.simulation
     n_state = real.n_state
     init = list(sim.initial_pose) + list(sim.initial_velocity) + [0.0] * (n_state - 5)
-    kwargs = dict(duration_s=sim.duration_s, control_period_s=sim.control_period_s,
-                  substeps=sim.substeps, mode=sim.mode, integrator=sim.integrator,
+    duration = sim.duration_s
+    if duration == "auto":          # validation resolves it; a model built without validation may not be
+        if trajectory.end_time_s is None:
+            from .load import ScenarioError
+            raise ScenarioError(['simulation.duration_s: "auto" needs a trajectory that ends (kind = "waypoints")'])
+        duration = trajectory.end_time_s + AUTO_SETTLING_S
+    substeps, problems = _substeps(s, real, controller, trajectory, duration, dist)
+    kwargs = dict(duration_s=duration, control_period_s=sim.control_period_s,
+                  substeps=substeps, mode=sim.mode, integrator=sim.integrator,
                   initial_state=init)
     if sim.mode == "sampled":
-        limit = controller.sample_period_limit_s()
+        limit, field = controller.sample_period_limit_s(named=True)
         if sim.control_period_s > limit * (1 + 1e-12):
-            from .load import ScenarioError
-            raise ScenarioError([f"simulation.control_period_s: {sim.control_period_s} s exceeds the "
-                                 f"controller's smallest filter time constant {limit} s; a sampled "
-                                 "filter is then unstable"])
-    return RunSpec(real, nominal, controller, trajectory, dist, kwargs)
+            key = f"controller.{s.controller.velocity_loop}.{field}"
+            unset = ", unset: sqrt(T_i T_d) of kp, ki, kd" if field == "tracking_time_s" and \
+                s.controller.pid.tracking_time_s is None else ""
+            problems.insert(0, f"simulation.control_period_s: {sim.control_period_s} s exceeds the controller's "
+                               f"smallest filter time constant {limit:g} s ({key}{unset}); a sampled filter is "
+                               f"then unstable: lower simulation.control_period_s or raise {key}")
+    if problems:
+        from .load import ScenarioError
+        raise ScenarioError(problems)
+    return RunSpec(real, nominal, controller, trajectory, dist, kwargs,
+                   MetricSettings(**s.metrics.model_dump()))

@@ -7,12 +7,14 @@ Units are in the key names (``_m``, ``_s``, ``_kg`` ...) or in the description.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import (BaseModel, ConfigDict, Field, Strict, ValidationInfo, create_model,
-                      field_validator, model_validator)
+from pydantic import (BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, ValidationInfo,
+                      create_model, field_validator, model_validator)
+from pydantic_core import PydanticCustomError
 
 from .._numbers import NOT_FINITE, PLAIN_NUMBER
 from ..sim.engine import MAX_SAMPLES, SIGNAL_UNITS
@@ -46,7 +48,7 @@ class Robot(Section):
 
 
 class Motors(Section):
-    """DC motors, one per wheel. The defaults are ASSUMED (the paper gives none)."""
+    """DC motors, one per wheel. The defaults are ASSUMED (the paper gives none): a run's metadata.json and figures state the values used and which were not set."""
 
     armature_resistance_ohm: Pos = Field(2.2, description="R_a [ohm]")
     armature_inductance_h: Pos = Field(2.0e-3, description="L_a [H]")
@@ -108,12 +110,28 @@ class FigureEightTrajectory(Section):
 
 
 class WaypointsTrajectory(Section):
-    """A smooth spline through waypoints at (nearly) constant speed."""
+    """Straight legs through waypoints joined by arcs, from rest to rest at the last waypoint."""
 
     kind: Literal["waypoints"]
     points_m: list[tuple[Num, Num]] | None = Field(None, description="[[x, y], ...] inline [m]; or give `file`")
     file: str | None = Field(None, description="CSV file with columns x,y [m], relative to the scenario file")
-    speed_m_s: Pos = Field(0.5, description="speed [m/s]")
+    speed_m_s: Pos = Field(0.5, description="cruise speed on the legs, never exceeded [m/s]")
+    corner_radius_m: NonNeg = Field(0.25, description="radius of the arc joining two legs, clipped per corner so "
+                                    "that the arc fits within half of each adjacent leg; 0: sharp corners, where "
+                                    "the reference stops [m]")
+    max_acceleration_m_s2: Pos = Field(0.5, description="largest magnitude of dv_r/dt, which stays continuous "
+                                       "(smooth speed changes from rest to rest) [m/s^2]")
+    max_lateral_acceleration_m_s2: Pos = Field(0.5, description="on an arc of radius r the speed is at most "
+                                               "sqrt(this * r), so v_r^2/r <= this [m/s^2]")
+
+    def make(self):
+        """The :class:`ddmr.trajectory.Waypoints` of this table (one object per distinct table)."""
+        return _waypoints(tuple(self.points_m), self.speed_m_s, self.corner_radius_m,
+                          self.max_acceleration_m_s2, self.max_lateral_acceleration_m_s2)
+
+    def end_time_s(self) -> float:
+        """When the reference stops at the last waypoint [s]."""
+        return self.make().end_time_s
 
     @field_validator("points_m", mode="before")
     @classmethod
@@ -148,6 +166,13 @@ class WaypointsTrajectory(Section):
             base = Path((info.context or {}).get("base_dir", "."))
             object.__setattr__(self, "points_m", _read_waypoints(base / self.file))
         return self
+
+
+@functools.lru_cache(maxsize=16)
+def _waypoints(points, speed, corner, acceleration, lateral):
+    from ..trajectory.waypoints import Waypoints
+    return Waypoints(points_m=points, speed_m_s=speed, corner_radius_m=corner,
+                     max_acceleration_m_s2=acceleration, max_lateral_acceleration_m_s2=lateral)
 
 
 _MAX_WAYPOINT_FILE_BYTES = 16 * 2**20
@@ -248,6 +273,10 @@ class PayloadEvent(Section):
     mass_kg: NonNeg = Field(description="payload mass [kg]")
     time_s: NonNeg = Field(description="when it lands [s]")
     offset_m: Num = Field(0.0, description="ahead of the chassis' centre of mass [m]")
+    landing: Literal["with_robot", "at_rest"] = Field(
+        "with_robot", description="with_robot: it moves with the robot as it lands (v, omega continuous; the "
+                                  "paper's model); at_rest: dropped from rest, momentum conserved (v and omega "
+                                  "drop by M_v/M_v' and M_omega/M_omega')")
 
 
 def _mismatch_model():
@@ -315,28 +344,72 @@ class Disturbances(Section):
     limits: Limits | None = None
 
 
+#: ``simulation.duration_s = "auto"`` runs this long past the trajectory's end [s]: three
+#: time constants ``1/k1`` of the along-track error with the default gains (k1 = 1.5 1/s).
+AUTO_SETTLING_S = 2.0
+
+
+_SubstepsInt = Annotated[int, Strict(), Field(ge=1, le=10_000)]
+_SUBSTEPS_ADAPTER = TypeAdapter(_SubstepsInt)
+
+
 class Simulation(Section):
     """How the run is simulated."""
 
-    duration_s: Pos = Field(20.0, description="simulated time [s]")
+    duration_s: Pos | Literal["auto"] = Field(20.0, description=(
+        f'simulated time [s], or "auto": to the end of the trajectory (it must have one: kind = "waypoints") '
+        f'plus {AUTO_SETTLING_S:g} s to settle; the resolved scenario holds the number'))
     control_period_s: Pos = Field(1e-3, description="controller sample period [s] (the logging interval)")
-    substeps: Annotated[int, Strict(), Field(ge=1, le=10_000)] = Field(4, description="integrator steps per control period [-]")
+    substeps: _SubstepsInt | Literal["auto"] = Field("auto", description=(
+        'integrator steps per control period [-], or "auto": the fewest whose step keeps the integrator '
+        "stable and accurate (error <= 1e-4 per time constant) on the fastest mode of the plant simulated "
+        "(the motors' electrical mode, each payload phase, the mismatch; in continuous mode the controller's "
+        'filters too): 4 for the default robot at 1 kHz; metadata.json records the number used as substeps_used. '
+        "A number too small for the plant is refused with the count that works"))
     mode: Literal["sampled", "continuous"] = Field("sampled", description="zero-order-hold digital controller, or evaluated at every integrator stage")
     integrator: Literal[tuple(INTEGRATORS)] = Field("rk4", description="fixed-step scheme")
     initial_pose: tuple[Num, Num, Num] = Field((0.0, 0.0, 0.0), description="[x_m, y_m, theta_rad]")
     initial_velocity: tuple[Num, Num] = Field((0.0, 0.0), description="[v_m_s, omega_rad_s]")
     seed: Annotated[int, Strict(), Field(ge=0, le=2**32 - 1)] = Field(0, description="seed of every random draw of the run")
 
+    @field_validator("substeps", mode="before")
+    @classmethod
+    def _substeps_or_auto(cls, v):
+        # one message per problem, as for a plain integer (not one per branch of the union)
+        if v == "auto":
+            return v
+        if isinstance(v, str):
+            raise PydanticCustomError("int_type", 'Input should be a valid integer or "auto"')
+        try:
+            return _SUBSTEPS_ADAPTER.validate_python(v)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            raise PydanticCustomError(err["type"], err["msg"]) from None
+
     @model_validator(mode="after")
     def _period_within_duration(self):
-        if self.control_period_s > self.duration_s:
+        if self.duration_s != "auto":          # "auto" is checked once resolved (Scenario)
+            self.check_timing(self.duration_s, self.control_period_s)
+        return self
+
+    @staticmethod
+    def check_timing(duration_s: float, control_period_s: float, auto: str = "") -> None:
+        """``ValueError`` unless ``control_period_s <= duration_s`` and the run has at most
+        ``MAX_SAMPLES`` samples; ``auto`` describes a duration that "auto" resolved."""
+        if control_period_s > duration_s:
             raise ValueError(f"simulation.control_period_s: must be <= simulation.duration_s "
-                             f"({self.duration_s}), got {self.control_period_s}")
-        if self.duration_s / self.control_period_s > MAX_SAMPLES:
-            raise ValueError(f"simulation.duration_s: {self.duration_s} s at {self.control_period_s} s "
+                             f"({duration_s}{auto}), got {control_period_s}")
+        if duration_s / control_period_s > MAX_SAMPLES:
+            raise ValueError(f"simulation.duration_s: {duration_s} s{auto} at {control_period_s} s "
                              f"per sample is more than {MAX_SAMPLES:,} samples; shorten it or "
                              "lengthen control_period_s")
-        return self
+
+
+class Metrics(Section):
+    """Where the metrics look (defaults: the paper's)."""
+
+    late_after_s: Pos = Field(10.0, description="start of the late window of max_position_error_late_m [s]")
+    capture_radius_m: Pos = Field(0.05, description="the path is captured once the position error stays below this [m]")
 
 
 FIGURES = ("path", "errors", "velocities", "wheels")
@@ -371,7 +444,30 @@ class Scenario(Section):
     controller: Controller = Controller()
     disturbances: Disturbances = Disturbances()
     simulation: Simulation = Simulation()
+    metrics: Metrics = Metrics()
     output: Output = Output()
+
+    @model_validator(mode="after")
+    def _auto_duration(self):
+        """``simulation.duration_s = "auto"``: the trajectory's end plus ``AUTO_SETTLING_S``."""
+        sim = self.simulation
+        if sim.duration_s != "auto":
+            return self
+        end_time = getattr(self.trajectory, "end_time_s", None)
+        if end_time is None:
+            which = (f"trajectory.kind = {self.trajectory.kind!r}" if "trajectory" in self.model_fields_set
+                     else f"without a valid [trajectory], the default ({self.trajectory.kind!r})")
+            raise ValueError(f'simulation.duration_s: "auto" needs a trajectory that ends (kind = "waypoints"); '
+                             f'{which} never ends: give the duration in seconds')
+        try:
+            end = end_time()
+        except ValueError:
+            return self              # the trajectory's own problem, reported when it is built
+        duration = end + AUTO_SETTLING_S
+        Simulation.check_timing(duration, sim.control_period_s,
+                                auto=f" = the trajectory's end at {end:g} s + {AUTO_SETTLING_S:g} s")
+        object.__setattr__(self, "simulation", sim.model_copy(update={"duration_s": duration}))
+        return self
 
     @model_validator(mode="after")
     def _sampled_only(self):

@@ -30,20 +30,27 @@ from .._jit import jit, jit_inline
 from .._vecmath import fmax
 from ..control.tracking import N_CTRL_STATE, ControllerConsts, controller_law
 from ..model.motor import saturate
-from ..model.plant import ACTUATOR_DC, N_STATE, PlantConsts, plant_rk4_step, wheel_drive_torques
-from .engine import (_LOG_LABELS, _diverged, _phase_consts, _run_kernel, draw_noise, measured,
+from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_MEASURED, N_STATE, OMEGA, V, PlantConsts,
+                           plant_rk4_step, wheel_drive_torques)
+from ..control.backstepping import tracking_errors
+from .engine import (_LOG_LABELS, COLUMN, _diverged, _phase_consts, _run_kernel, draw_noise, measured,
                      reference_grid, run_inputs)
 from .integrators import get_integrator
+from .windows import MAX_LANDINGS, MetricSettings
 
 METRIC_KEYS = ("e_x_iae", "e_x_ise", "e_x_itae", "e_x_rms", "e_x_max",
                "e_y_iae", "e_y_ise", "e_y_itae", "e_y_rms", "e_y_max",
                "e_theta_iae", "e_theta_ise", "e_theta_itae", "e_theta_rms", "e_theta_max",
-               "max_position_error_after_10s_m", "capture_time_s",
+               "max_position_error_late_m", "capture_time_s",
                "tau_R_peak_nm", "tau_R_rms_nm", "tau_L_peak_nm", "tau_L_rms_nm",
-               "electrical_energy_j", "supply_saturated_fraction")
-CAPTURE_M = 0.05
-AFTER_S = 10.0
+               "electrical_energy_j", "supply_saturated_fraction",
+               "copper_loss_j", "command_limited_fraction", "control_total_variation_v_per_s") + tuple(
+    f"payload{p}_{k}" for p in range(1, MAX_LANDINGS + 1) for k in ("max_position_error_m", "recovery_time_s"))
 _N_LOG = len(_LOG_LABELS)
+# columns of the log that the metrics read
+_CT, _CXR, _CX, _CIR = COLUMN["t"], COLUMN["x_r"], COLUMN["x"], COLUMN["i_R"]
+_CLIM, _CU, _CTAU, _CE, _CEN = (COLUMN["command_limited"], COLUMN["u_R"], COLUMN["tau_R"], COLUMN["e_x"],
+                                COLUMN["electrical_energy"])
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -53,21 +60,36 @@ def _cc_from_row(r):
                             r[21], r[22], r[23], r[24], r[25], r[26], r[27], r[28], r[29], r[30])
 
 
-N_ACC = 28      # running sums of one run's metrics, see _metrics_add
+# Running sums of one run's metrics: ``acc[base + j * stride]`` for row j below.
+_A_ERR = 0          # per error (3): IAE, ISE, ITAE, Σe², max|e|
+_A_EPREV = 15       # the previous sample's errors (3)
+_A_LATE = 18        # largest position error in the late window [m] (-1: none yet)
+_A_OUT = 19         # last sample outside the capture radius (-1: none)
+_A_TAU = 20         # peak |τ_R|, |τ_L| (2), then Σ τ_R², Σ τ_L² (2)
+_A_SAT = 24         # samples at the supply limit
+_A_LIM = 25         # samples in the command limiter
+_A_TV = 26          # Σ |Δu_R| + |Δu_L|
+_A_UPREV = 27       # the previous sample's u_R, u_L (2)
+_A_TPREV = 29       # the previous sample's time
+_A_WIN = 30         # per landing window (MAX_LANDINGS): largest position error, last sample outside
+N_ACC = _A_WIN + 2 * MAX_LANDINGS
 
 
 @jit_inline
 def _metrics_reset(acc, base, stride):
     for j in range(N_ACC):
         acc[base + j * stride] = 0.0
-    acc[base + 18 * stride] = -1.0      # largest position error after AFTER_S [m]
-    acc[base + 19 * stride] = -1.0      # last sample outside the capture radius
+    acc[base + _A_LATE * stride] = -1.0
+    acc[base + _A_OUT * stride] = -1.0
+    for j in range(MAX_LANDINGS):
+        acc[base + (_A_WIN + 2 * j) * stride] = -1.0
+        acc[base + (_A_WIN + 2 * j + 1) * stride] = -1.0
 
 
 @jit_inline
 def _error_add(acc, base, stride, m, k, e, t, t_prev):
     a = base + 5 * m * stride
-    ep = acc[base + (15 + m) * stride]
+    ep = acc[base + (_A_EPREV + m) * stride]
     acc[a + 3 * stride] += e * e
     acc[a + 4 * stride] = fmax(acc[a + 4 * stride], abs(e))
     if k > 0:
@@ -75,53 +97,82 @@ def _error_add(acc, base, stride, m, k, e, t, t_prev):
         acc[a] += 0.5 * dt * (abs(e) + abs(ep))
         acc[a + stride] += 0.5 * dt * (e * e + ep * ep)
         acc[a + 2 * stride] += 0.5 * dt * (t * abs(e) + t_prev * abs(ep))
-    acc[base + (15 + m) * stride] = e
+    acc[base + (_A_EPREV + m) * stride] = e
 
 
 @jit_inline
-def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, i_r, i_l, tau_r, tau_l, u_max):
-    """Add logged sample ``k`` (time ``t`` [s]) to a run's running sums, the N_ACC values
-    ``acc[base + j * stride]``: per error, IAE, ISE, ITAE (trapezoid rule), Σe², max|e|;
-    then the late and capture errors, the torques, the supply saturation and the power.
+def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, tau_r, tau_l, u_max,
+                 limited, phase, late_after, capture):
+    """Add logged sample ``k`` (time ``t`` [s], payload phase ``phase``: 0 before the first
+    landing) to a run's running sums, the N_ACC values ``acc[base + j * stride]`` (rows
+    ``_A_*``). ``e_*`` are the true-pose errors, ``u_*`` the applied (saturated) inputs.
     Branch-free where it matters, so that a loop over runs vectorises."""
-    t_prev = acc[base + 27 * stride]
+    t_prev = acc[base + _A_TPREV * stride]
     _error_add(acc, base, stride, 0, k, e_x, t, t_prev)
     _error_add(acc, base, stride, 1, k, e_y, t, t_prev)
     _error_add(acc, base, stride, 2, k, e_th, t, t_prev)
-    late = acc[base + 18 * stride]
-    acc[base + 18 * stride] = pos_err if (t >= AFTER_S - 1e-9 and pos_err > late) else late
-    last_out = acc[base + 19 * stride]
-    acc[base + 19 * stride] = float(k) if pos_err >= CAPTURE_M else last_out
-    acc[base + 20 * stride] = fmax(acc[base + 20 * stride], abs(tau_r))
-    acc[base + 21 * stride] = fmax(acc[base + 21 * stride], abs(tau_l))
-    acc[base + 22 * stride] += tau_r * tau_r
-    acc[base + 23 * stride] += tau_l * tau_l
-    acc[base + 26 * stride] += 1.0 if fmax(abs(u_r), abs(u_l)) >= u_max * (1.0 - 1e-9) else 0.0
-    power = u_r * i_r + u_l * i_l
+    late = acc[base + _A_LATE * stride]
+    acc[base + _A_LATE * stride] = pos_err if (t >= late_after - 1e-9 and pos_err > late) else late
+    outside = pos_err >= capture
+    last_out = acc[base + _A_OUT * stride]
+    acc[base + _A_OUT * stride] = float(k) if outside else last_out
+    acc[base + _A_TAU * stride] = fmax(acc[base + _A_TAU * stride], abs(tau_r))
+    acc[base + (_A_TAU + 1) * stride] = fmax(acc[base + (_A_TAU + 1) * stride], abs(tau_l))
+    acc[base + (_A_TAU + 2) * stride] += tau_r * tau_r
+    acc[base + (_A_TAU + 3) * stride] += tau_l * tau_l
+    acc[base + _A_SAT * stride] += 1.0 if fmax(abs(u_r), abs(u_l)) >= u_max * (1.0 - 1e-9) else 0.0
+    acc[base + _A_LIM * stride] += limited
     if k > 0:
-        acc[base + 24 * stride] += 0.5 * (t - t_prev) * (power + acc[base + 25 * stride])
-    acc[base + 25 * stride] = power
-    acc[base + 27 * stride] = t
+        acc[base + _A_TV * stride] += (abs(u_r - acc[base + _A_UPREV * stride])
+                                       + abs(u_l - acc[base + (_A_UPREV + 1) * stride]))
+    acc[base + _A_UPREV * stride] = u_r
+    acc[base + (_A_UPREV + 1) * stride] = u_l
+    for j in range(MAX_LANDINGS):
+        here = phase == j + 1.0
+        a = base + (_A_WIN + 2 * j) * stride
+        top = acc[a]
+        acc[a] = pos_err if (here and pos_err > top) else top
+        last = acc[a + stride]
+        acc[a + stride] = float(k) if (here and outside) else last
+    acc[base + _A_TPREV * stride] = t
 
 
 @jit_inline
-def _metrics_finish(acc, base, stride, n, period, dc, out):
-    """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none."""
+def _metrics_finish(acc, base, stride, n, period, dc, energy, copper, landing, out):
+    """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none.
+    ``energy``, ``copper``: the run's final energy states [J]; ``landing``: the control
+    step of each payload phase (``landing[0] = 0``; unused entries > n)."""
     for m in range(3):
         for j in range(3):
             out[5 * m + j] = acc[base + (5 * m + j) * stride]
         out[5 * m + 3] = math.sqrt(acc[base + (5 * m + 3) * stride] / n)
         out[5 * m + 4] = acc[base + (5 * m + 4) * stride]
-    late = acc[base + 18 * stride]
+    late = acc[base + _A_LATE * stride]
     out[15] = late if late >= 0.0 else math.nan
-    last_out = int(acc[base + 19 * stride])
+    last_out = int(acc[base + _A_OUT * stride])
     out[16] = math.nan if last_out == n - 1 else (last_out + 1) * period
-    out[17] = acc[base + 20 * stride]
-    out[18] = math.sqrt(acc[base + 22 * stride] / n)
-    out[19] = acc[base + 21 * stride]
-    out[20] = math.sqrt(acc[base + 23 * stride] / n)
-    out[21] = acc[base + 24 * stride] if dc else math.nan
-    out[22] = acc[base + 26 * stride] / n
+    out[17] = acc[base + _A_TAU * stride]
+    out[18] = math.sqrt(acc[base + (_A_TAU + 2) * stride] / n)
+    out[19] = acc[base + (_A_TAU + 1) * stride]
+    out[20] = math.sqrt(acc[base + (_A_TAU + 3) * stride] / n)
+    out[21] = energy if dc else math.nan
+    out[22] = acc[base + _A_SAT * stride] / n
+    out[23] = copper if dc else math.nan
+    out[24] = acc[base + _A_LIM * stride] / n
+    span = (n - 1) * period
+    out[25] = 0.5 * acc[base + _A_TV * stride] / span if span > 0.0 else math.nan
+    for j in range(MAX_LANDINGS):
+        out[26 + 2 * j] = math.nan
+        out[27 + 2 * j] = math.nan
+        if j + 1 < landing.shape[0] and landing[j + 1] < n:
+            first = landing[j + 1]
+            end = min(n, landing[j + 2]) if j + 2 < landing.shape[0] else n
+            out[26 + 2 * j] = acc[base + (_A_WIN + 2 * j) * stride]
+            last = int(acc[base + (_A_WIN + 2 * j + 1) * stride])
+            if last < first:
+                out[27 + 2 * j] = 0.0
+            elif last < end - 1:
+                out[27 + 2 * j] = (last + 1 - first) * period
     for j in range(out.shape[0]):
         if not math.isfinite(out[j]):
             out[j] = math.nan
@@ -136,21 +187,26 @@ def position_error(x_r, y_r, x, y):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def log_metrics(log, n, period, dc, u_max, out):
+def log_metrics(log, n, period, dc, u_max, late_after, capture, landing, out):
     """:data:`METRIC_KEYS` of a completed log's ``n`` rows, as
-    :func:`ddmr.analysis.metrics.run_metrics` computes them (trapezoid rule)."""
+    :func:`ddmr.analysis.metrics.run_metrics` computes them (trapezoid rule); ``landing``:
+    the control step at which each payload phase starts (``landing[0] = 0``)."""
     acc = np.empty(N_ACC)
     _metrics_reset(acc, 0, 1)
+    phase = 0
     for k in range(n):
+        while phase + 1 < landing.shape[0] and k >= landing[phase + 1]:
+            phase += 1
         r = log[k]
-        _metrics_add(acc, 0, 1, k, r[0], r[13], r[14], r[15], position_error(r[1], r[2], r[6], r[7]),
-                     r[21], r[22], r[11], r[12], r[23], r[24], u_max)
-    _metrics_finish(acc, 0, 1, n, period, dc, out)
+        _metrics_add(acc, 0, 1, k, r[_CT], r[_CE], r[_CE + 1], r[_CE + 2],
+                     position_error(r[_CXR], r[_CXR + 1], r[_CX], r[_CX + 1]),
+                     r[_CU], r[_CU + 1], r[_CTAU], r[_CTAU + 1], u_max, r[_CLIM], float(phase), late_after, capture)
+    _metrics_finish(acc, 0, 1, n, period, dc, log[n - 1, _CEN], log[n - 1, _CEN + 1], landing, out)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
-                  pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, out, ok,
+                  jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, windows, out, ok,
                   trace_every, traces):
     """Any mode and integrator: each run through :func:`ddmr.sim.engine._run_kernel`."""
     for i in numba.prange(z0.shape[0]):
@@ -160,36 +216,40 @@ def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b
             draw_noise(noise_std[i], noise_seed[i], noise)
         z = z0[i].copy()
         rows = _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
-                           phases[i], phase_steps[i], _phase_consts(pn_rows[i]),
+                           phases[i], phase_steps[i], jumps[i], _phase_consts(pn_rows[i]),
                            _cc_from_row(cc_rows[i]), noise, cpr, delay, log)
         ok[i] = rows > 0
         if rows > 0:
-            log_metrics(log, rows, period, dc, u_max[i], out[i])
+            log_metrics(log, rows, period, dc, u_max[i], windows[i, 0], windows[i, 1], phase_steps[i], out[i])
         for j in range(traces.shape[1]):
             k = j * trace_every
             if k < abs(rows) - (0 if rows > 0 else 1):
-                traces[i, j] = position_error(log[k, 1], log[k, 2], log[k, 6], log[k, 7])
+                traces[i, j] = position_error(log[k, _CXR], log[k, _CXR + 1], log[k, _CX], log[k, _CX + 1])
 
 
 # The SIMD path. A group of LANES runs keeps everything per run in one flat array ``w`` as
 # ``w[row * LANES + lane]``: one buffer with constant offsets, so that LLVM proves the rows
-# apart and vectorises each loop over the lanes. The rows:
+# apart and vectorises each loop over the lanes. The rows, each block after the one before:
 LANES = 16
 MIN_LANE_RUNS = 4     # below this, one run at a time is cheaper than a group of LANES lanes
-_S = 0                # plant state (8)
-_U = 8                # held command u_R, u_L (2)
-_PC = 10              # plant constants of the current payload phase (12)
-_XC = 22              # controller state (8)
-_PN = 30              # the controller's nominal plant constants (12)
-_CC = 42              # controller constants (31; the loop kind is passed, not read)
-_NZ = 73              # this sample's measurement noise (5)
-_CNT = 78             # previous encoder counts (2)
-_PE = 83              # position error of this sample
-_UMAX = 84            # supply (or torque) limit of the run, for the saturation metric
-_LIVE = 85            # 1 while the run has not diverged
-_BAD = 86             # 1 where the state just left its bounds
-_CMD = 87             # this sample's raw command, before the delay queue (2)
-_ACC = 89             # running metric sums (N_ACC)
+_N_PC = len(PlantConsts._fields)
+_N_CC = len(ControllerConsts._fields)
+_S = 0                        # plant state (N_STATE)
+_U = _S + N_STATE             # held command u_R, u_L (2)
+_PC = _U + 2                  # plant constants of the current payload phase (_N_PC)
+_XC = _PC + _N_PC             # controller state (N_CTRL_STATE)
+_PN = _XC + N_CTRL_STATE      # the controller's nominal plant constants (_N_PC)
+_CC = _PN + _N_PC             # controller constants (_N_CC; the loop kind is passed, not read)
+_NZ = _CC + _N_CC             # this sample's measurement noise (5)
+_CNT = _NZ + 5                # previous encoder counts (2)
+_PE = _CNT + 2                # position error of this sample
+_UMAX = _PE + 1               # supply (or torque) limit of the run, for the saturation metric
+_LIVE = _UMAX + 1             # 1 while the run has not diverged
+_BAD = _LIVE + 1              # 1 where the state just left its bounds
+_CMD = _BAD + 1               # this sample's raw command, before the delay queue (2)
+_PHASE = _CMD + 2             # the payload phase (0 before the first landing)
+_WIN = _PHASE + 1             # metric settings: late window start [s], capture radius [m]
+_ACC = _WIN + 2               # running metric sums (N_ACC)
 _W_ROWS = _ACC + N_ACC
 
 
@@ -200,6 +260,13 @@ def _lane(w, row, l):
 
 @jit_inline
 def _lane_state(w, row, l):
+    b = row * LANES + l
+    return (w[b], w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES], w[b + 4 * LANES],
+            w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES], w[b + 8 * LANES], w[b + 9 * LANES])
+
+
+@jit_inline
+def _lane_controller_state(w, row, l):
     b = row * LANES + l
     return (w[b], w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES],
             w[b + 4 * LANES], w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES])
@@ -235,15 +302,16 @@ def _set_rows(w, row, l, values):
 def _lanes_sample(w, k, ref, cpr, period, delay, actuator, loop):
     """Every lane at sample ``k``: measurement, controller (the command into ``_CMD``, and
     into ``_U`` at once without delay; zero for a lane that diverged), then the sample into
-    the running metric sums, with the held command of ``_U``."""
+    the running metric sums, with the held command of ``_U`` and the errors of the true pose."""
     t = k * period
     for l in range(LANES):
         s = _lane_state(w, _S, l)
         pn = _lane_plant(w, _PN, l, actuator)
+        pc = _lane_plant(w, _PC, l, actuator)
         noise = (_lane(w, _NZ, l), _lane(w, _NZ + 1, l), _lane(w, _NZ + 2, l),
                  _lane(w, _NZ + 3, l), _lane(w, _NZ + 4, l))
-        m = measured(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l), period, pn)
-        xc = _lane_state(w, _XC, l)
+        m = measured(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l), period, pn, pc)
+        xc = _lane_controller_state(w, _XC, l)
         u_r, u_l, d, info = controller_law((m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]), xc,
                                            ref, _lane_controller(w, _CC, l, loop), pn)
         w[_CNT * LANES + l] = m[8]
@@ -256,15 +324,15 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, loop):
         if delay == 0:
             w[_U * LANES + l] = live * u_r
             w[(_U + 1) * LANES + l] = live * u_l
-        pc = _lane_plant(w, _PC, l, actuator)
         h_r = _lane(w, _U, l)
         h_l = _lane(w, _U + 1, l)
         tau_r, tau_l = wheel_drive_torques(s[5], s[6], h_r, h_l, pc)
         pe = position_error(ref[0], ref[1], s[0], s[1])
         w[_PE * LANES + l] = pe
-        _metrics_add(w, _ACC * LANES + l, LANES, k, t, info[0], info[1], info[2], pe,
-                     saturate(h_r, pc.u_max), saturate(h_l, pc.u_max), s[5], s[6], tau_r, tau_l,
-                     _lane(w, _UMAX, l))
+        e_x, e_y, e_th = tracking_errors(s[0], s[1], s[2], ref)
+        _metrics_add(w, _ACC * LANES + l, LANES, k, t, e_x, e_y, e_th, pe,
+                     saturate(h_r, pc.u_max), saturate(h_l, pc.u_max), tau_r, tau_l,
+                     _lane(w, _UMAX, l), info[8], _lane(w, _PHASE, l), _lane(w, _WIN, l), _lane(w, _WIN + 1, l))
 
 
 @jit_inline
@@ -286,8 +354,9 @@ def _lanes_check(w):
 
 
 @jit
-def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps,
-                 pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max, out, ok, trace_every, traces):
+def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps, jumps,
+                 pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every,
+                 traces):
     """Runs ``lo .. lo + nl − 1`` (``nl <= LANES``) together; see :func:`_lanes_kernel`."""
     h = period / substeps
     n_phase = phase_steps.shape[1]
@@ -303,6 +372,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, pha
         _set_rows(w, _PC, l, phases[i, 0])
         _set_rows(w, _PN, l, pn_rows[i])
         _set_rows(w, _CC, l, cc_rows[i])
+        _set_rows(w, _WIN, l, windows[i])
         w[_UMAX * LANES + l] = u_max[i]
         _metrics_reset(w, _ACC * LANES + l, LANES)
         if l < nl:
@@ -320,6 +390,9 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, pha
                 while phase[l] + 1 < n_phase and k >= phase_steps[i, phase[l] + 1]:
                     phase[l] += 1
                     _set_rows(w, _PC, l, phases[i, phase[l]])
+                    w[_PHASE * LANES + l] = float(phase[l])
+                    w[(_S + V) * LANES + l] *= jumps[i, phase[l], 0]        # a landing from rest
+                    w[(_S + OMEGA) * LANES + l] *= jumps[i, phase[l], 1]
                 if phase[l] + 1 < n_phase:
                     next_phase = min(next_phase, phase_steps[i, phase[l] + 1])
         if noisy:
@@ -351,6 +424,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, pha
                 w[_LIVE * LANES + l] = 0.0      # no metrics; the lane idles at rest from now on
                 for j in range(N_STATE):
                     w[(_S + j) * LANES + l] = 0.0
+                for j in range(N_CTRL_STATE):
                     w[(_XC + j) * LANES + l] = 0.0
                 w[_U * LANES + l] = 0.0
                 w[(_U + 1) * LANES + l] = 0.0
@@ -359,20 +433,20 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, pha
         ok[lo + l] = w[_LIVE * LANES + l] > 0.0
         if ok[lo + l]:
             _metrics_finish(w, _ACC * LANES + l, LANES, n_steps + 1, period, actuator == ACTUATOR_DC,
-                            out[lo + l])
+                            _lane(w, _S + ENERGY, l), _lane(w, _S + COPPER, l), phase_steps[lo + l], out[lo + l])
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps, pn_rows,
-                  cc_rows, noise_std, noise_seed, cpr, delay, u_max, out, ok, trace_every, traces):
+def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps, jumps, pn_rows,
+                  cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every, traces):
     """Sampled mode, RK4, one velocity loop: groups of LANES runs in parallel over the cores.
     Each step of a group (measurement and controller, metrics, RK4 substeps) is one loop
     over its lanes that compiles to SIMD code; the functions are the single-run engine's."""
     n = z0.shape[0]
     for g in numba.prange((n + LANES - 1) // LANES):
         _lanes_group(g * LANES, min(LANES, n - g * LANES), z0, ref, n_steps, substeps, period, actuator,
-                     loop, phases, phase_steps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max,
-                     out, ok, trace_every, traces)
+                     loop, phases, phase_steps, jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay,
+                     u_max, windows, out, ok, trace_every, traces)
 
 
 _SHARED_TIMING = ("duration_s", "control_period_s", "substeps", "mode", "integrator")
@@ -386,8 +460,9 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     specs : sequence of :class:`ddmr.scenario.RunSpec`
         Runs (e.g. from :func:`ddmr.scenario.build`) that share the trajectory, the timing
         (duration, control period, substeps, mode, integrator), the actuator kind, the
-        encoder and the delay. Plant, payloads, model, gains, limits, initial state and
-        noise may differ per run.
+        encoder and the delay. Plant, payloads, model, gains, limits, initial state,
+        noise and the metric settings (``spec.metrics``, a
+        :class:`ddmr.sim.windows.MetricSettings`) may differ per run.
 
     trace_every : int
         With ``k > 0``, also return ``"position_error_trace"`` (N, T): the position error
@@ -425,10 +500,14 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     n_phase = max(r.phases.shape[0] for r in runs)
     phases = np.zeros((n, n_phase, 12))
     phase_steps = np.full((n, n_phase), n_steps + 2, dtype=np.int64)     # padding: never reached
+    jumps = np.ones((n, n_phase, 2))
     for i, r in enumerate(runs):
         phase_steps[i, :r.phases.shape[0]] = r.phase_steps
         phases[i] = r.phases[-1]
         phases[i, :r.phases.shape[0]] = r.phases
+        jumps[i, :r.phases.shape[0]] = r.jumps
+    windows = np.array([[m.late_after_s, m.capture_radius_m]
+                        for m in (getattr(s, "metrics", None) or MetricSettings() for s in specs)], dtype=float)
     pn_rows = np.array([r.pn for r in runs], dtype=float)
     cc_rows = np.array([r.cc for r in runs], dtype=float)
     z0 = np.array([r.z0 for r in runs])
@@ -450,16 +529,16 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
             per_run[idx] = False
             o, f, tr = out[idx], ok[idx], traces[idx]
             _lanes_kernel(z0[idx], ref, n_steps, substeps, period, int(phases[0, 0, 0]), int(loop),
-                          phases[idx], phase_steps[idx], pn_rows[idx], cc_rows[idx], noise_std[idx],
-                          noise_seed[idx], cpr, delay, u_max[idx], o, f, every, tr)
+                          phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx], noise_std[idx],
+                          noise_seed[idx], cpr, delay, u_max[idx], windows[idx], o, f, every, tr)
             out[idx], ok[idx], traces[idx] = o, f, tr
     if per_run.any():
         idx = np.flatnonzero(per_run)
         o, f, tr = out[idx], ok[idx], traces[idx]
         _batch_kernel(z0[idx], ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
-                      tab.a, tab.b, tab.c, phases[idx], phase_steps[idx],
+                      tab.a, tab.b, tab.c, phases[idx], phase_steps[idx], jumps[idx],
                       pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay,
-                      first.plant.is_dc, u_max[idx], o, f, every, tr)
+                      first.plant.is_dc, u_max[idx], windows[idx], o, f, every, tr)
         out[idx], ok[idx], traces[idx] = o, f, tr
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}
     result["ok"] = ok

@@ -20,12 +20,14 @@ import numpy as np
 
 from .. import __version__
 from .._jit import jit, jit_inline
-from ..control.tracking import (INFO_LABELS, N_CTRL_STATE, ControllerConsts, TrackingController,
+from ..control.backstepping import tracking_errors
+from ..control.tracking import (INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController,
                                 controller_eval, controller_init)
 from ..model.motor import saturate
 from ..model.params import Payload
 from .._vecmath import SINCOS_MAX_ABS
-from ..model.plant import (I_L, I_R, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V, Plant, PlantConsts,
+from ..model.plant import (COPPER, ENERGY, I_L, I_R, N_MEASURED, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V,
+                           X, Y, Plant, PlantConsts,
                            drive_torques, plant_rhs)
 from ..trajectory.base import REF_LABELS, Trajectory
 from .disturbances import Disturbances
@@ -37,13 +39,23 @@ MAX_SAMPLES = 10_000_000    # logged samples in one run: 25 signals x 8 bytes ea
 _PROGRESS_SAMPLES = 100_000  # samples between two progress reports
 V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = 50.0, 500.0, 1000.0
 
-_LOG_LABELS = ("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u_L", "tau_R", "tau_L")
+#: The kernel's log, one row per control sample. ``e_x, e_y, e_theta`` are the tracking
+#: errors of the TRUE pose; ``*_measured`` those the controller computed from what it
+#: measured (noise, encoders); ``electrical_energy`` and ``copper_loss`` the energies
+#: integrated with the plant since t = 0 (see :mod:`ddmr.model.plant`).
+_LOG_LABELS = (("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u_L", "tau_R", "tau_L")
+               + ("e_x", "e_y", "e_theta", "electrical_energy", "copper_loss"))
+#: Column of each logged signal.
+COLUMN = {name: j for j, name in enumerate(_LOG_LABELS)}
+_C_INFO, _C_U, _C_E, _C_ENERGY = COLUMN[INFO_LABELS[0]], COLUMN["u_R"], COLUMN["e_x"], COLUMN["electrical_energy"]
 SIGNAL_UNITS = {
     "t": "s", "x_r": "m", "y_r": "m", "theta_r": "rad", "v_r": "m/s", "omega_r": "rad/s",
     "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s", "i_R": "A", "i_L": "A",
-    "e_x": "m", "e_y": "m", "e_theta": "rad", "v_c": "m/s", "omega_c": "rad/s",
-    "sigma_1": "-", "sigma_2": "-", "lyapunov": "m^2",
+    "e_x": "m", "e_y": "m", "e_theta": "rad",
+    "e_x_measured": "m", "e_y_measured": "m", "e_theta_measured": "rad", "v_c": "m/s", "omega_c": "rad/s",
+    "sigma_1": "-", "sigma_2": "-", "lyapunov": "m^2", "command_limited": "-",
     "u_R": "V or N m", "u_L": "V or N m", "tau_R": "N m", "tau_L": "N m",
+    "electrical_energy": "J", "copper_loss": "J",
     "ex_world": "m", "ey_world": "m", "position_error": "m", "power": "W", "mass": "kg",
 }
 
@@ -104,19 +116,21 @@ def _phase_consts(row):
 
 
 @jit_inline
-def measured(s, k, noise, cpr, count_r, count_l, period, pn):
-    """What the controller sees at sample ``k`` of the state ``s`` (array or 8-tuple): the
-    state plus the noise row ``noise`` (5 values), with encoder velocities when ``cpr > 0``
-    (``count_r, count_l``: the previous sample's counts). Returns the 8 measured values and
-    this sample's two counts."""
+def measured(s, k, noise, cpr, count_r, count_l, period, pn, pc):
+    """What the controller sees at sample ``k`` of the kernel state ``s`` (array or tuple):
+    the state plus the noise row ``noise`` (5 values), with encoder velocities when
+    ``cpr > 0`` (``count_r, count_l``: the previous sample's counts). The counts come from
+    the true wheel angles, with the REAL geometry ``pc`` (so a mismatch shows); they are
+    turned into ``v, ω`` with the geometry the controller believes, ``pn``. Returns the
+    N_MEASURED measured values and this sample's two counts."""
     m_v = s[V] + noise[3]
     m_w = s[OMEGA] + noise[4]
     c_r = count_r
     c_l = count_l
     if cpr > 0:
         step = 2.0 * math.pi / cpr
-        c_r = math.floor((s[ODO] + pn.L * s[THETA]) / pn.R / step)
-        c_l = math.floor((s[ODO] - pn.L * s[THETA]) / pn.R / step)
+        c_r = math.floor((s[ODO] + pc.L * s[THETA]) / pc.R / step)
+        c_l = math.floor((s[ODO] - pc.L * s[THETA]) / pc.R / step)
         if k > 0:
             w_r = (c_r - count_r) * step / period
             w_l = (c_l - count_l) * step / period
@@ -126,10 +140,10 @@ def measured(s, k, noise, cpr, count_r, count_l, period, pn):
 
 
 @jit_inline
-def _measure(s, k, noise, cpr, counts, period, pn, out):
-    """:func:`measured` into ``out`` (8,); ``counts`` (2,) is updated."""
-    m = measured(s, k, noise, cpr, counts[0], counts[1], period, pn)
-    for j in range(N_STATE):
+def _measure(s, k, noise, cpr, counts, period, pn, pc, out):
+    """:func:`measured` into ``out`` (N_MEASURED,); ``counts`` (2,) is updated."""
+    m = measured(s, k, noise, cpr, counts[0], counts[1], period, pn, pc)
+    for j in range(N_MEASURED):
         out[j] = m[j]
     counts[0] = m[8]
     counts[1] = m[9]
@@ -137,26 +151,28 @@ def _measure(s, k, noise, cpr, counts, period, pn, out):
 
 @jit
 def _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
-                phases, phase_step, pn, cc, noise, cpr, delay, log):
+                phases, phase_step, jumps, pn, cc, noise, cpr, delay, log):
     """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
 
     ``a, b, c`` is the integrator's tableau. (With ``"rk4"`` its step gives the very bits of
     :func:`ddmr.model.plant.plant_rk4_step`, which the batch engine vectorises.)
 
     ``phases[p]`` are the plant constants from control step ``phase_step[p]`` on (payload
-    events). Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written. A
+    events); at the sample a phase starts, ``v`` and ``ω`` are multiplied by
+    ``jumps[p]`` (2,) (a payload landing from rest; 1 for one that lands with the robot).
+    Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written. A
     run that diverged returns ``-rows``: its last row holds only the time and the state
     that left the bounds.
     """
     counts = np.zeros(2)
     queue = np.zeros((delay + 1, 2))
     return _run_segment(z, ref, ref_step, n_steps, 0, n_steps + 1, substeps, period, continuous, a, b, c,
-                        phases, phase_step, pn, cc, noise, cpr, delay, counts, queue, log)
+                        phases, phase_step, jumps, pn, cc, noise, cpr, delay, counts, queue, log)
 
 
 @jit
 def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous, a, b, c,
-                 phases, phase_step, pn, cc, noise, cpr, delay, counts, queue, log):
+                 phases, phase_step, jumps, pn, cc, noise, cpr, delay, counts, queue, log):
     """Control samples ``k0 .. k1 - 1`` of :func:`_run_kernel` (rows ``k0 ..`` of ``log``).
 
     ``z``, the encoder ``counts`` (2,) and the command ``queue`` (delay + 1, 2) carry the
@@ -169,18 +185,21 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
     stages = np.empty((n_st, nz))
     tmp = np.empty(nz)
     dxc = np.empty(N_CTRL_STATE)
-    info = np.empty(8)
+    info = np.empty(N_INFO)
     u = np.empty(2)
-    meas = np.empty(N_STATE)
+    meas = np.empty(N_MEASURED)
     phase = 0
     pc = _phase_consts(phases[0])
     for k in range(k0, min(k1, n_steps + 1)):
         while phase + 1 < phase_step.shape[0] and k >= phase_step[phase + 1]:
             phase += 1
             pc = _phase_consts(phases[phase])
+            if k == phase_step[phase]:      # the landing itself (not a segment resuming past it)
+                z[V] *= jumps[phase, 0]
+                z[OMEGA] *= jumps[phase, 1]
         r = ref[ref_step * k]
         s = z[:N_STATE]
-        _measure(s, k, noise[k], cpr, counts, period, pn, meas)
+        _measure(s, k, noise[k], cpr, counts, period, pn, pc, meas)
         u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
         queue[k % (delay + 1), 0] = u_r
         queue[k % (delay + 1), 1] = u_l
@@ -194,10 +213,13 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
         row[0] = k * period
         row[1:6] = r[:5]
         row[6:13] = s[:7]
-        row[13:21] = info
-        row[21] = saturate(u[0], pc.u_max)
-        row[22] = saturate(u[1], pc.u_max)
-        row[23], row[24] = drive_torques(s, u, pc)
+        row[_C_INFO:_C_INFO + N_INFO] = info
+        row[_C_U] = saturate(u[0], pc.u_max)
+        row[_C_U + 1] = saturate(u[1], pc.u_max)
+        row[_C_U + 2], row[_C_U + 3] = drive_torques(s, u, pc)
+        row[_C_E], row[_C_E + 1], row[_C_E + 2] = tracking_errors(s[X], s[Y], s[THETA], r)
+        row[_C_ENERGY] = s[ENERGY]
+        row[_C_ENERGY + 1] = s[COPPER]
         if k == n_steps:
             return k + 1
         if continuous:
@@ -294,11 +316,12 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     if mode not in MODES:
         raise ValueError(f"`mode` must be one of {MODES}, got {mode!r}.")
     tab = get_integrator(integrator)
-    if mode == "sampled" and control_period_s > controller.sample_period_limit_s() * (1 + 1e-12):
+    limit, field = controller.sample_period_limit_s(named=True)
+    if mode == "sampled" and control_period_s > limit * (1 + 1e-12):
         raise ValueError(
             f"`control_period_s`={control_period_s} exceeds the controller's smallest filter "
-            f"time constant {controller.sample_period_limit_s()} s; a sampled (forward-Euler) "
-            "filter is then unstable. Raise the filter time constant or the control rate.")
+            f"time constant {limit} s (`{field}` of the velocity loop); a sampled (forward-Euler) "
+            f"filter is then unstable. Lower `control_period_s` or raise `{field}`.")
     if payload is not None and not isinstance(payload, Payload):
         raise TypeError(f"`payload` must be a Payload, got {type(payload).__name__}.")
     dist = Disturbances() if disturbances is None else disturbances
@@ -338,8 +361,8 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     k = 0
     while True:
         rows = _run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
-                            mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps, run.pn,
-                            run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
+                            mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps,
+                            run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
         if progress is not None:
             progress(abs(rows) if rows < 0 or rows > n_steps else rows, n_steps + 1)
         if rows < 0 or rows > n_steps:
@@ -357,7 +380,8 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                 control_period_s=control_period_s, substeps=substeps, integrator=integrator,
                 payload=payloads[0] if payloads else None, payloads=payloads, disturbances=dist,
                 duration_s=n_steps * control_period_s, wall_time_s=wall,
-                ddmr_version=__version__, nominal_plant=nominal)
+                ddmr_version=__version__, nominal_plant=nominal,
+                landing_steps=tuple(int(k) for k in run.phase_steps[1:]))
     return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
                      diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
 
@@ -377,9 +401,10 @@ def reference_grid(trajectory: Trajectory, n_steps: int, substeps: int, h: float
 class RunInputs(NamedTuple):
     """What the kernel needs of one run besides the shared reference and timing."""
 
-    z0: np.ndarray            # (16,) plant and controller state at t = 0
+    z0: np.ndarray            # (N_STATE + N_CTRL_STATE,) plant and controller state at t = 0
     phases: np.ndarray        # (P, 12) plant constants of each payload phase
     phase_steps: np.ndarray   # (P,) control step at which each phase starts
+    jumps: np.ndarray         # (P, 2) factors on v and ω as each phase starts (a landing from rest)
     plants: list              # the Plant of each phase
     pn: PlantConsts           # the controller's (nominal) model
     cc: ControllerConsts
@@ -390,33 +415,43 @@ class RunInputs(NamedTuple):
 def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dist: Disturbances,
                payloads, initial_state, ref0, period: float) -> RunInputs:
     """The per-run inputs of :func:`_run_kernel`, for the single-run and the batch engine alike."""
-    phase_steps, plants = _payload_phases(plant, payloads, period)
+    phase_steps, plants, jumps = _payload_phases(plant, payloads, period)
     cc = controller.consts(nominal, limits=dist.limits, period_s=period)
     z0 = np.zeros(N_STATE + N_CTRL_STATE)
     if initial_state is not None:
         z0[: plant.n_state] = initial_state
+    z0[V] *= jumps[0][0]           # a payload dropped at t = 0 onto a moving robot
+    z0[OMEGA] *= jumps[0][1]
     controller_init(z0[:N_STATE], ref0, cc, z0[N_STATE:])
     noise = dist.noise
     return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
-                     np.array(phase_steps, dtype=np.int64), plants, nominal.consts(), cc,
+                     np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,
+                     nominal.consts(), cc,
                      np.array(noise.std if noise is not None else (0.0,) * 5, dtype=float),
                      noise.seed if noise is not None else 0)
 
 
 def _payload_phases(plant: Plant, payloads, period: float):
-    """Control steps at which the plant changes, and the plant from each on (in time order)."""
-    steps, plants = [0], [plant]
+    """Control steps at which the plant changes, the plant from each on (in time order), and
+    the factors ``(v⁺/v⁻, ω⁺/ω⁻)`` as each starts: ``(M_v/M_v', M_ω/M_ω')`` for a payload
+    landing from rest (momentum conserved, :class:`ddmr.model.Payload`), 1 otherwise."""
+    steps, plants, jumps = [0], [plant], [[1.0, 1.0]]
     for p in sorted(payloads, key=lambda p: p.time_s):
         if p.mass_kg == 0.0:
             continue
         k = int(math.ceil(p.time_s / period - 1e-9))
+        before = plant.consts()
         plant = plant.with_payload(p.mass_kg, p.offset_m)
+        after = plant.consts()
+        jump = [before.M_v / after.M_v, before.M_w / after.M_w] if p.landing == "at_rest" else [1.0, 1.0]
         if k == steps[-1]:
             plants[-1] = plant
+            jumps[-1] = [jumps[-1][0] * jump[0], jumps[-1][1] * jump[1]]
         else:
             steps.append(k)
             plants.append(plant)
-    return steps, plants
+            jumps.append(jump)
+    return steps, plants, jumps
 
 
 def _derived_signals(sig, plant, plants, phase_steps):

@@ -97,7 +97,11 @@ def estimate(sweep: Sweep, resolved: dict, *, chunk_size: int) -> Estimate:
     """The size of ``sweep`` over the resolved base scenario ``resolved``, in chunks of
     ``chunk_size`` runs; computed from the sweep file alone (nothing is drawn)."""
     sim = resolved.get("simulation", {})
-    duration = _largest(sweep.parameters.get("simulation.duration_s"), float(sim.get("duration_s", 20.0)))
+    base_duration = sim.get("duration_s", 20.0)
+    if base_duration == "auto":          # the base's own path's end (a drawn path may be longer)
+        from ..scenario.load import validate_data
+        base_duration = validate_data(resolved).simulation.duration_s
+    duration = _largest(sweep.parameters.get("simulation.duration_s"), float(base_duration))
     period = float(sim.get("control_period_s", 1e-3))
     if "simulation.control_period_s" in sweep.parameters:
         samples = int(duration / (_TRACE_PERIOD_S / 1.5)) + 1     # rounding the trace period down by up to 1/3
@@ -131,7 +135,7 @@ def estimate(sweep: Sweep, resolved: dict, *, chunk_size: int) -> Estimate:
     csv_row = 20 + len(METRIC_KEYS) * _NUMBER_CHARS + sum(chars(d) for d in sweep.parameters.values())
     n_chunks = loops * max(1, math.ceil(n / chunk_size))
     disk = {
-        "chunks": runs * 8 * (n_metrics + samples) + n_chunks * 10_000,     # npz: ~300 B per array
+        "chunks": runs * 8 * (n_metrics + samples) + n_chunks * 400 * (n_metrics + 3),   # npz: ~300 B per array
         "runs.csv": runs * csv_row,
         "runs.parquet": runs * 8 * (n_metrics + 2 + len(sweep.parameters)),
         "figures": (6 + len(drawn)) * _FIGURE_BYTES,

@@ -61,12 +61,16 @@ def resolve_base(base: dict, *, source: str = "base scenario", base_dir: Path | 
     """The base scenario with every default filled in, as a TOML-ready document.
 
     A waypoint file is read here (its points replace ``file``), so the resolved document
-    stands alone. Raises :class:`ScenarioError` for an invalid base.
+    stands alone. ``simulation.duration_s = "auto"`` stays "auto", so that each run's
+    duration follows its own path (a drawn speed or waypoint). Raises
+    :class:`ScenarioError` for an invalid base.
     """
     resolved = validate_data(base, source=source, base_dir=base_dir).model_dump(mode="json", exclude_none=True)
     trajectory = resolved.get("trajectory", {})
     if trajectory.get("kind") == "waypoints" and "file" in trajectory:
         del trajectory["file"]
+    if isinstance(base.get("simulation"), dict) and base["simulation"].get("duration_s") == "auto":
+        resolved["simulation"]["duration_s"] = "auto"
     return resolved
 
 
@@ -80,10 +84,13 @@ def run_doc(resolved: dict, loop: str, assignments) -> dict:
     return doc
 
 
-def batch_key(scenario) -> str:
-    """What the runs of one batch must share (see the module docstring), as a string."""
+def batch_key(scenario, spec=None) -> str:
+    """What the runs of one batch must share (see the module docstring), as a string.
+    ``spec``: the run's :class:`ddmr.scenario.RunSpec`, whose resolved substeps count
+    (``"auto"`` resolves per run, e.g. to more steps for a drawn faster motor)."""
     s = scenario.simulation
-    return json.dumps([s.duration_s, s.control_period_s, s.substeps, s.mode, s.integrator,
+    substeps = s.substeps if spec is None else spec.sim_kwargs["substeps"]
+    return json.dumps([s.duration_s, s.control_period_s, substeps, s.mode, s.integrator,
                        scenario.trajectory.model_dump(mode="json"), scenario.actuator.kind,
                        None if scenario.disturbances.encoder is None else scenario.disturbances.encoder.counts_per_rev,
                        scenario.disturbances.control_delay_samples])
@@ -113,8 +120,8 @@ def simulate_runs(runs: list, *, trace_period_s: float = 0.0) -> dict[str, np.nd
     runs are shorter, and ``"trace_t_s"`` (T,) of the longest group.
     """
     groups: dict[str, list[int]] = {}
-    for j, (scenario, _) in enumerate(runs):
-        groups.setdefault(batch_key(scenario), []).append(j)
+    for j, (scenario, spec) in enumerate(runs):
+        groups.setdefault(batch_key(scenario, spec), []).append(j)
     n = len(runs)
     out = {k: np.full(n, np.nan) for k in METRIC_KEYS}
     out["ok"] = np.zeros(n, dtype=np.bool_)
