@@ -5,7 +5,7 @@ PID, 1 kg at 5 s) through the single-run engine (best of 5) and through the batc
 at several batch sizes and durations, after a first call that compiles the kernels or
 loads them from numba's cache (timed and reported on its own), and prints the ratios.
 
-    python benchmarks/bench_batch.py [--substeps 2] [--sizes 1 1024 10000] [--durations 10 20 40]
+    python benchmarks/bench_batch.py [--substeps 4] [--sizes 1 1024 10000] [--durations 10 20 40]
     python benchmarks/bench_batch.py --cold      # compile from scratch (empty numba cache)
 """
 
@@ -18,7 +18,7 @@ import time
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--substeps", type=int, default=2)
+    ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 1024])
     ap.add_argument("--durations", type=float, nargs="*", default=[],
                     help="also time a batch of the largest size at these durations [s]")

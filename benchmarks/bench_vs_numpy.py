@@ -24,7 +24,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=256)
     ap.add_argument("--duration", type=float, default=20.0)
-    ap.add_argument("--substeps", type=int, default=2)
+    ap.add_argument("--substeps", type=int, default=4)
     args = ap.parse_args()
     spec = build(validate_data({
         "disturbances": {"payload": [{"mass_kg": 1.0, "time_s": 5.0}]},
