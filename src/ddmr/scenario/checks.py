@@ -541,7 +541,8 @@ def outcome_warnings(scenario, metrics: dict, *, diverged: bool = False) -> list
         unit = "V" if scenario.actuator.kind == "dc" else "N m"
         out.append(f"the wheel inputs chatter: they swing across their whole range (±{u_max:g} {unit}) {swings:.3g} "
                    f"times per second (control_total_variation_v_per_s = {variation:.3g}), more than "
-                   f"{_pct(CHATTER_WARNING_FRACTION)} of the {rate:g} Hz control rate; such an input wears the "
+                   f"{_pct(CHATTER_WARNING_FRACTION)} of the {rate:g} Hz "
+                   f"{'control' if scenario.simulation.mode == 'sampled' else 'logging'} rate; such an input wears the "
                    f"drives, and the energy it draws depends on the integrator step; {calmer}")
     return out
 

@@ -176,6 +176,8 @@ def _waypoints(points, speed, corner, acceleration, lateral):
 
 
 _MAX_WAYPOINT_FILE_BYTES = 16 * 2**20
+
+
 def _csv_number(cell: str) -> float:
     """A plain decimal number (``1``, ``-0.5``, ``2.5e-3``), or ``inf``/``nan`` (refused as
     not finite by the caller); not Python's ``6_0``."""
