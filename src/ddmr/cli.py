@@ -71,7 +71,8 @@ def _plant_of_scenario(path: str, actuator: str | None):
     if actuator is not None and actuator != kind:
         raise UserError(f"--actuator {actuator} contradicts actuator.kind = {kind!r} in {path}; "
                         f"leave --actuator out (the scenario's is used) or make them agree")
-    return build(scenario).plant, kind
+    spec = build(scenario)
+    return spec.plant, kind, spec.backend
 
 
 def _cmd_plant(args) -> int:
@@ -83,16 +84,28 @@ def _cmd_plant(args) -> int:
     inputs = [args.inputs] + ([args.scenario] if args.scenario else [])
     check_output_file(args.out, force=args.force, inputs=inputs)
     payload = _parse_payload(args.payload) if args.payload else None
+    backend = None
     if args.scenario:
-        plant, args.actuator = _plant_of_scenario(args.scenario, args.actuator)
+        plant, args.actuator, backend = _plant_of_scenario(args.scenario, args.actuator)
     else:
         args.actuator = args.actuator or "dc"
         plant = Plant(actuator=DCMotors() if args.actuator == "dc" else IdealTorque())
+    if args.model == "mujoco" and backend is None:
+        backend = _mujoco_settings()
+    elif args.model == "reduced":
+        backend = None
     t, u = read_inputs_csv(Path(args.inputs), args.actuator)
     try:
-        # the default 0.25 ms step, or shorter where the plant's motors need it (ddmr.scenario.checks)
-        states = replay(plant, t, u, payload=payload,
-                        max_step_s=replay_step_s(plant, [payload] if payload is not None else []))
+        if backend is not None:
+            from .sim.stepped import replay_stepped
+            stepper = backend.make(plant)
+            states = replay_stepped(stepper, plant, t, u, payload=payload)
+            print(f"MuJoCo plant: the wheels slipped {stepper.slip_m():.4g} m in all (the reduced model's "
+                  "no-slip assumption is off by that much)")
+        else:
+            # the default 0.25 ms step, or shorter where the plant's motors need it (ddmr.scenario.checks)
+            states = replay(plant, t, u, payload=payload,
+                            max_step_s=replay_step_s(plant, [payload] if payload is not None else []))
     except FloatingPointError as exc:
         print(f"ddmr: error: {args.inputs}: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
@@ -109,6 +122,15 @@ def _cmd_plant(args) -> int:
               f"the model clips them to ±{plant.input_limit:g} {unit}", file=sys.stderr)
     print(f"{said(target)} ({len(t)} rows)")
     return 0
+
+
+def _mujoco_settings():
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        raise UserError("--model mujoco needs MuJoCo: pip install 'ddmr[mujoco]'") from None
+    from .model.mujoco_plant import MujocoSettings
+    return MujocoSettings()
 
 
 def _cmd_init(args) -> int:
@@ -435,6 +457,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--actuator", choices=("dc", "torque"), default=None,
                    help="actuator model (default dc, or the scenario's; must agree with it)")
     p.add_argument("--payload", metavar="KG@SECONDS", help="add a payload, e.g. 1.0@5")
+    p.add_argument("--model", choices=("reduced", "mujoco"), default=None,
+                   help="reduced: the reduced Lagrange model, no-slip wheels (default, or the scenario's "
+                        "plant.model); mujoco: a MuJoCo multibody on wheel-ground friction (the scenario's "
+                        "[plant] settings, else MuJoCo's defaults; each input interval must be a whole number "
+                        "of its 0.1 ms steps)")
     _add_force_option(p, "an existing OUT.csv")
     p.set_defaults(func=_cmd_plant)
     r = sub.add_parser("reproduce", help="reproduce the paper's whole study",

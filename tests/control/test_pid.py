@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from ddmr import PIDGains, PIDVelocity, Plant, TrackingController
+from ddmr import PIDGains, PIDVelocity, Plant
 from ddmr.control.pid import pid_law
 
 U_MAX = 12.0
 
 
 def consts(velocity, plant=Plant()):
-    return TrackingController(velocity=velocity).consts(plant)
+    return velocity.kernel_consts(plant)
 
 
 def call(cc, e_v, e_w, xc, u_max=U_MAX):
@@ -62,7 +62,7 @@ def test_sampled_derivative_is_backward_difference():
     cc = consts(PIDVelocity(linear=PIDGains(kp=0.0, kd=kd), angular=PIDGains(kp=0.0),
                             derivative_filter_s=T))
     e = np.random.default_rng(5).uniform(-1, 1, 200)
-    xc = np.zeros(6)
+    xc = np.zeros(4)
     xc[2] = e[0]                                   # controller_init's choice: z_0 = e_0
     u1 = []
     for ek in e:
@@ -108,7 +108,7 @@ def test_anti_windup_bounds_integrator(gains, t_t, channel):
     e_v, e_w = (e, 0.0) if channel == "v" else (0.0, e)
 
     def run(cc):
-        xc = np.zeros(6)
+        xc = np.zeros(4)
         xc[2 + j] = e                     # derivative filter at rest on the constant error
         hist = [xc[j]]
         for _ in range(n):

@@ -93,7 +93,7 @@ def test_torque_level_model_with_friction_matches_dc_plant(seed):
 
 
 def _kernel(ctrl, plant, s, e_v, e_w, vc_dot, wc_dot, xc):
-    cc = TrackingController(velocity=ctrl).consts(plant)
+    cc = ctrl.kernel_consts(plant)
     u_r, u_l, *rest = smc_law(np.asarray(s, float), e_v, e_w, vc_dot, wc_dot, np.asarray(xc, float),
                               cc, plant.consts())
     return u_r, u_l, np.array(rest[:6]), np.array(rest[6:])
@@ -180,7 +180,7 @@ def test_torque_to_voltage_conversion_produces_the_torque(seed):
     ctrl = SlidingModeVelocity(gamma_v=2.0, gamma_w=2.0, boundary_layer_v=0.5, boundary_layer_w=0.5)
     # the torque-level law (f includes the friction of the nominal DC plant, so use the DC
     # plant's constants for the torques too: only the conversion differs)
-    cc = TrackingController(velocity=ctrl).consts(dc)
+    cc = ctrl.kernel_consts(dc)
     pn_dc = dc.consts()
     pn_tq = pn_dc._replace(actuator=torque.consts().actuator)
     out = []

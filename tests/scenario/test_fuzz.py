@@ -23,6 +23,7 @@ from hypothesis.errors import InvalidArgument
 from pydantic import BaseModel
 
 from ddmr.analysis.run import resolved_toml
+from ddmr.control import REGISTRY
 from ddmr.scenario import Scenario, ScenarioError, load_scenario, validate_data
 from ddmr.scenario.model import FIGURES
 from ddmr.sim.engine import SIGNAL_UNITS
@@ -61,7 +62,7 @@ def _collect(model, keys, sections, literals, prefix=""):
 KEYS, SECTIONS, LITERALS = set(), set(), set()
 _collect(Scenario, KEYS, SECTIONS, LITERALS)
 KEYS, SECTIONS = sorted(KEYS), sorted(SECTIONS)
-WORDS = sorted(LITERALS | set(SIGNAL_UNITS) | set(FIGURES))
+WORDS = sorted(LITERALS | set(SIGNAL_UNITS) | set(FIGURES) | set(REGISTRY) | {"damped_pi.py:DampedPI"})
 
 
 def test_the_name_pools_are_the_real_ones():

@@ -45,9 +45,8 @@ def test_batch_equals_single_runs():
             if want.get(key) is None:
                 assert math.isnan(got), (i, key, got)
             else:
-                # the same kernel runs both: only the metric reduction differs (numba loops vs
-                # numpy), which agrees to rounding
-                assert got == pytest.approx(want[key], rel=1e-9, abs=1e-12), (i, key)
+                # the same kernels and the same metric functions run both: bit for bit
+                assert got == want[key], (i, key)
 
 
 def test_batch_is_reproducible_and_independent_of_order():

@@ -7,8 +7,10 @@ plant's ODE, integrated with the motion over every hold interval of the input
 (:mod:`ddmr.model.plant`), so they are exact to the integrator's accuracy even when the
 voltage is held while the current moves.
 
-The batch engine computes the same metrics as the runs go (``ddmr.sim.batch``); the two
-definitions are held equal by ``tests/sim/test_batch.py``.
+Each metric is defined once, in :mod:`ddmr.sim.streaming`, as running sums that the batch
+engine adds as the runs go; :func:`run_metrics` reduces a single run's log with the same
+functions. ``tests/analysis/test_metrics.py`` checks them against closed forms and an
+independent numpy recomputation.
 """
 
 from __future__ import annotations
@@ -21,10 +23,6 @@ from ..sim.result import SimResult
 from ..sim.windows import CAPTURE_RADIUS_M, LATE_AFTER_S, MAX_LANDINGS, MetricSettings  # noqa: F401
 
 ERROR_SIGNALS = {"e_x": "m", "e_y": "m", "e_theta": "rad"}
-
-
-def _trapz(y, t) -> float:
-    return float(np.trapezoid(y, t)) if len(t) > 1 else 0.0
 
 
 def capture_time_s(t_s, position_error_m, radius_m: float = CAPTURE_RADIUS_M) -> float | None:
@@ -52,7 +50,8 @@ def landing_windows(n: int, landing_steps) -> list[tuple[int, int]]:
 
 
 def run_metrics(result: SimResult, settings: MetricSettings = MetricSettings()) -> dict[str, float | None]:
-    """Metrics of one run (``None`` where a metric does not exist or is not finite).
+    """Metrics of one run (``None`` where a metric does not exist or is not finite),
+    computed by the very functions the batch engine runs (:mod:`ddmr.sim.streaming`).
 
     For each of ``e_x, e_y, e_θ`` (robot frame, Eq 20, of the true pose): ``IAE = ∫|e|dt``,
     ``ISE = ∫e²dt``, ``ITAE = ∫t|e|dt``, ``RMS``, ``max |e|``. Then
@@ -68,49 +67,39 @@ def run_metrics(result: SimResult, settings: MetricSettings = MetricSettings()) 
     ``payload{p}_max_position_error_m`` and ``payload{p}_recovery_time_s``, the time from
     the landing until the error stays below the capture radius (0 if it never left it,
     ``None`` if it had not come back by the window's end).
+
+    A run that diverged gets the metrics of its samples before the divergence, and no
+    late-window, capture or payload metrics (it captured nothing).
     """
+    from ..sim.streaming import METRIC_KEYS, series_metrics
     t = result.t_s
-    n = len(t)
-    out: dict[str, float | None] = {}
-    for name in ERROR_SIGNALS:
-        e = result[name]
-        out[f"{name}_iae"] = _trapz(np.abs(e), t)
-        out[f"{name}_ise"] = _trapz(e * e, t)
-        out[f"{name}_itae"] = _trapz(t * np.abs(e), t)
-        out[f"{name}_rms"] = float(np.sqrt(np.mean(e * e)))
-        out[f"{name}_max"] = float(np.max(np.abs(e)))
-    pe = result["position_error"]
-    late = t >= settings.late_after_s - 1e-9
-    out["max_position_error_late_m"] = float(np.nanmax(pe[late])) if late.any() and result.ok else None
-    # a run cut short by divergence has not captured anything, whatever its last samples say
-    out["capture_time_s"] = capture_time_s(t, pe, settings.capture_radius_m) if result.ok else None
-    for wheel in ("R", "L"):
-        tau = result[f"tau_{wheel}"]
-        out[f"tau_{wheel}_peak_nm"] = float(np.max(np.abs(tau)))
-        out[f"tau_{wheel}_rms_nm"] = float(np.sqrt(np.mean(tau * tau)))
-    dc = "electrical_energy" in result.signals and "i_R" in result.signals
-    out["electrical_energy_j"] = float(result["electrical_energy"][-1]) if dc else None
-    out["copper_loss_j"] = float(result["copper_loss"][-1]) if dc else None
-    out["supply_saturated_fraction"] = float(np.mean(
-        np.maximum(np.abs(result["u_R"]), np.abs(result["u_L"]))
-        >= result.meta["plant"].input_limit * (1 - 1e-9)))
-    out["command_limited_fraction"] = (float(np.mean(result["command_limited"]))
-                                       if "command_limited" in result.signals else 0.0)
-    span = float(t[-1] - t[0]) if n > 1 else 0.0
-    variation = float(np.sum(np.abs(np.diff(result["u_R"]))) + np.sum(np.abs(np.diff(result["u_L"]))))
-    out["control_total_variation_v_per_s"] = 0.5 * variation / span if span > 0 else None
-    if result.ok:
-        for p, (first, end) in enumerate(landing_windows(n, result.meta.get("landing_steps", ())), 1):
-            w = pe[first:end]
-            out[f"payload{p}_max_position_error_m"] = float(np.max(w))
-            outside = np.flatnonzero(w >= settings.capture_radius_m)
-            out[f"payload{p}_recovery_time_s"] = (
-                0.0 if outside.size == 0 else None if first + outside[-1] == end - 1
-                else float(t[first + outside[-1] + 1] - t[first]))
-    for key, value in out.items():
-        if value is not None and not math.isfinite(value):
-            out[key] = None
-    return out
+    n = len(t) if result.ok else len(t) - 1           # the last row of a diverged run is the blow-up
+    if n < 1:
+        return {key: None for key in METRIC_KEYS}
+    sig = result.signals
+
+    def col(name, fill=0.0):
+        return np.ascontiguousarray(sig[name][:n], dtype=float) if name in sig else np.full(n, fill)
+    dc = "electrical_energy" in sig and "i_R" in sig
+    period = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    landing = np.array([0, *result.meta.get("landing_steps", ())], dtype=np.int64)
+    out = np.full(len(METRIC_KEYS), np.nan)
+    series_metrics(n, period, col("e_x"), col("e_y"), col("e_theta"), col("position_error"), col("u_R"), col("u_L"),
+                   col("tau_R"), col("tau_L"), col("command_limited"), dc,
+                   float(sig["electrical_energy"][n - 1]) if dc else math.nan,
+                   float(sig["copper_loss"][n - 1]) if dc else math.nan,
+                   float(result.meta["plant"].input_limit), float(settings.late_after_s),
+                   float(settings.capture_radius_m), landing, out)
+    metrics = {key: (None if not math.isfinite(v) else float(v)) for key, v in zip(METRIC_KEYS, out)}
+    # the window metrics of the landings the run reached (none for a run that diverged)
+    landed = len(landing_windows(n, landing[1:])) if result.ok else 0
+    metrics = {k: v for k, v in metrics.items()
+               if not (k.startswith("payload") and int(k[7:k.index("_")]) > landed)}
+    if not result.ok:
+        metrics["max_position_error_late_m"] = metrics["capture_time_s"] = None
+    if n < 2:
+        metrics["control_total_variation_v_per_s"] = None
+    return metrics
 
 
 def _error_units() -> dict[str, str]:

@@ -129,11 +129,16 @@ def _symbols(d: dict, table: dict) -> str:
 def _controller(s: dict) -> tuple[str, str]:
     c = s.get("controller", {})
     loop = c.get("velocity_loop", "pid")
-    gains = c.get(loop, {})
+    if ":" in loop:                 # a user's FILE.py:CLASS: its section is the one that is not ddmr's
+        from ..control.protocol import REGISTRY
+        own = [k for k in c if k not in ("velocity_loop", "kinematic") and not getattr(REGISTRY.get(k), "builtin", False)]
+        gains, title = (c[own[0]] if own else {}), loop.rpartition(":")[2]
+    else:
+        gains, title = c.get(loop, {}), loop.upper()
     text = _kv(gains)
     if loop == "pid" and gains.get("angular"):
         text += "; ω channel: " + _kv(gains["angular"])
-    return f"KBBC + {loop.upper()}", text
+    return f"KBBC + {title}", text
 
 
 def _disturbances(s: dict) -> str:

@@ -91,7 +91,7 @@ def gain_overrides(loop: str, gains: str) -> list[str]:
         if ang != lin:
             out += [f"controller.pid.angular.{k}={getattr(ang, k)!r}" for k in ("kp", "ki", "kd")]
         return out + [f"controller.pid.derivative_filter_s={velocity.derivative_filter_s!r}"]
-    return [f"controller.smc.{f.name}={json.dumps(getattr(velocity, f.name))}"
+    return [f"controller.{loop}.{f.name}={json.dumps(getattr(velocity, f.name))}"
             for f in dataclasses.fields(velocity)]
 
 

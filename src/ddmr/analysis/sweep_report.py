@@ -68,7 +68,15 @@ KEY_METRICS = ("max_position_error_late_m", "capture_time_s", "e_y_rms", "tau_R_
 DEFAULT_CHUNK_SIZE = 256
 FINGERPRINT = "fingerprint.json"
 _LOCK = ".sweep.lock"
-_CHUNK = re.compile(r"^(pid|smc)_([0-9]{10})-([0-9]{10})\.([0-9a-f]{64})\.npz$")
+_CHUNK = re.compile(r"^([A-Za-z0-9_-]+)_([0-9]{10})-([0-9]{10})\.([0-9a-f]{64})\.npz$")
+
+
+def chunk_label(loop: str) -> str:
+    """The velocity loop's part of a chunk's file name: its name, or for a user's
+    ``FILE.py:CLASS`` the class and a hash of the spec (no path separators or colons)."""
+    if ":" not in loop:
+        return loop
+    return f"{loop.rpartition(':')[2]}-{hashlib.sha256(loop.encode()).hexdigest()[:8]}"
 _CHUNK_ARRAYS = (*METRIC_KEYS, "ok", "position_error_trace", "trace_t_s")
 _CSV_BLOCK = 65_536          # rows formatted at a time
 _IN_FLIGHT = 256             # chunks submitted to a Dask cluster at a time
@@ -90,9 +98,24 @@ def _sha256(data: bytes | str) -> str:
 
 def fingerprint(sweep_doc: dict, base_doc: dict) -> str:
     """sha256 of the sweep (without its ``scenario`` file name), the resolved base and the
-    ddmr version: what the numbers of a chunk depend on."""
+    ddmr version: what the numbers of a chunk depend on (with :func:`loop_files`)."""
     sweep_doc = {k: v for k, v in sweep_doc.items() if k != "scenario"}
     return _sha256(_canonical({"sweep": sweep_doc, "base": base_doc, "ddmr": __version__}))
+
+
+def loop_files(sweep_doc: dict, base_doc: dict) -> dict[str, str]:
+    """``{file: sha256}`` of the users' velocity-loop files the sweep runs (absolute paths;
+    ``"missing"`` for a file that is gone): an edit to one changes the sweep's numbers."""
+    specs = list(sweep_doc.get("controllers", [])) + [base_doc.get("controller", {}).get("velocity_loop", "")]
+    out = {}
+    for spec in specs:
+        if ":" in spec:
+            file = spec.rpartition(":")[0]
+            try:
+                out[file] = _sha256(Path(file).read_bytes())
+            except OSError:
+                out[file] = "missing"
+    return out
 
 
 def _roundtrip(doc: dict) -> dict:
@@ -177,7 +200,7 @@ class SweepState:
         return self.n * len(self.sweep.controllers), sum(stop - start for _, start, stop in self.todo())
 
     def chunk_path(self, loop: str, start: int, stop: int, sha: str) -> Path:
-        return self.directory / "chunks" / f"{loop}_{start:010d}-{stop:010d}.{sha}.npz"
+        return self.directory / "chunks" / f"{chunk_label(loop)}_{start:010d}-{stop:010d}.{sha}.npz"
 
     def close(self) -> None:
         if self.lock_fd is not None:
@@ -251,6 +274,7 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
             (tmp / "sweep.toml").write_text(tomli_w.dumps(sweep_doc))
             (tmp / FINGERPRINT).write_text(json.dumps(dict(
                 format=1, ddmr_version=__version__, fingerprint=fp, chunk_size=chunk_size,
+                loop_files=loop_files(sweep_doc, base_doc),
                 draws=stored.draws, controllers=list(stored.controllers),
                 sweep=sweep_doc, base=base_doc), indent=1) + "\n")
     except BaseException:
@@ -321,6 +345,11 @@ def _check(directory: Path, shown: str, option: str, chunk_size, sweep_file) -> 
     if fingerprint(sweep_doc, base_doc) != fpdoc["fingerprint"] and fpdoc.get("ddmr_version") == __version__:
         raise SweepError(f"{option} {shown}: {FINGERPRINT} is damaged (its content does not match its "
                          "fingerprint); start the sweep again")
+    for file, sha in loop_files(sweep_doc, base_doc).items():
+        if fpdoc.get("loop_files", {}).get(file) != sha:
+            raise SweepError(f"{option} {shown}: the velocity loop {file} changed since the sweep started (or is "
+                             "gone); restore it to finish this sweep, or start a new sweep with the change "
+                             "(ddmr sweep SWEEP.toml --out NEW_DIR)")
     for name, stored in (("sweep.toml", sweep_doc), ("base_scenario.toml", base_doc)):
         now = _read_doc(directory / name, name, option, shown)
         if _canonical(now) != _canonical(stored):
@@ -367,9 +396,14 @@ def _same_sweep(sweep_file, sweep_doc: dict, base_doc: dict, option: str, shown:
                          f"{shown}` alone, or start a new sweep with --out NEW_DIR")
 
 
+def _loop_of(state: SweepState, label: str) -> str:
+    """The controller of the sweep whose chunks are labelled ``label`` (the label itself if none)."""
+    return next((c for c in state.sweep.controllers if chunk_label(c) == label), label)
+
+
 def _verify_chunk(state: SweepState, path: Path, m: re.Match) -> str | None:
     """Why the chunk file ``path`` cannot be used (``None``: it is sound)."""
-    loop, start, stop, sha = m.group(1), int(m.group(2)), int(m.group(3)), m.group(4)
+    loop, start, stop, sha = _loop_of(state, m.group(1)), int(m.group(2)), int(m.group(3)), m.group(4)
     if loop not in state.sweep.controllers or (start, stop) not in {(s, e) for _, s, e in state.chunks()}:
         return f"runs {start}-{stop - 1} of {loop} are not a chunk of this sweep"
     try:
@@ -418,7 +452,7 @@ def _scan_chunks(state: SweepState) -> None:
             state.notes.append(f"{state.shown}/chunks/{name}: not a chunk of this sweep; left alone and ignored")
             continue
         why = _verify_chunk(state, path, m)
-        key = (m.group(1), int(m.group(2)))
+        key = (_loop_of(state, m.group(1)), int(m.group(2)))
         if why is None and key not in state.done:
             state.done.add(key)
             continue
@@ -504,7 +538,7 @@ def _chunk_files(state: SweepState, loop: str) -> list[tuple[int, int, Path]]:
     found = {}
     for path in (state.directory / "chunks").iterdir():
         m = _CHUNK.match(path.name)
-        if m and m.group(1) == loop:
+        if m and m.group(1) == chunk_label(loop):
             found.setdefault(int(m.group(2)), (int(m.group(2)), int(m.group(3)), path))
     out = []
     for _, start, stop in [c for c in state.chunks() if c[0] == loop]:

@@ -31,16 +31,31 @@ exact derivative of the kinematic commands, or ``"filter"``, a dirty derivative 
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 from .._jit import jit_inline
 from ..model.dynamics import body_accelerations
 from ..model.kinematics import wheel_speeds
-from ..model.params import _check
 from ..model.plant import ACTUATOR_DC, I_L, I_R, OMEGA, V, Plant
-from .base import VelocityLoop
+from .protocol import VelocityLoop, param, register
 
 ERROR_RATES = ("model", "filter")
 INPUT_LEVELS = ("torque", "voltage")
+
+
+class SMCConsts(NamedTuple):
+    """The sliding-mode loop's constants in the compiled law."""
+
+    voltage_level: float    # 1: the law acts on voltages, 0: on torques
+    alpha_v: float
+    alpha_w: float
+    gamma_v: float
+    gamma_w: float
+    tau_f: float            # equivalent-control filter [s]
+    phi_v: float            # boundary layers (0: sgn)
+    phi_w: float
+    rate_filter: float      # 1: ė from the dirty derivative
+    tau_e: float            # its time constant [s]
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
@@ -68,35 +83,53 @@ class SlidingModeVelocity(VelocityLoop):
         ``τ_e`` [s], > 0: time constant of the dirty derivative when ``error_rate="filter"``.
     """
 
-    alpha_v: float = 300.0
-    alpha_w: float = 300.0
-    gamma_v: float = 55.0
-    gamma_w: float = 55.0
-    input_level: str = "torque"
-    equivalent_filter_s: float = 0.005
-    boundary_layer_v: float = 0.0
-    boundary_layer_w: float = 0.0
-    error_rate: str = "model"
-    error_filter_s: float = 0.002
+    alpha_v: float = param(300.0, unit="1/s", symbol="α_1", gt=0.0, log=True,
+                           description="sliding surface slope, v channel")
+    alpha_w: float = param(300.0, unit="1/s", symbol="α_2", gt=0.0, log=True,
+                           description="sliding surface slope, omega channel")
+    gamma_v: float = param(55.0, unit="m/s^2 (torque level) or m/s^3 (voltage level)", symbol="Γ_1", ge=0.0,
+                           description="switching gain, v channel")
+    gamma_w: float = param(55.0, unit="rad/s^2 (torque level) or rad/s^3 (voltage level)", symbol="Γ_2", ge=0.0,
+                           description="switching gain, omega channel")
+    input_level: str = param("torque", choices=INPUT_LEVELS, description="where the law acts")
+    equivalent_filter_s: float = param(0.005, unit="s", symbol="τ_f", gt=0.0,
+                                       description="low-pass on the equivalent control (Eq 34)")
+    boundary_layer_v: float = param(0.0, unit="units of sigma", symbol="φ_1", ge=0.0,
+                                    description="v channel: 0 = sgn, > 0 = sat(sigma/phi)")
+    boundary_layer_w: float = param(0.0, unit="units of sigma", symbol="φ_2", ge=0.0,
+                                    description="omega channel: 0 = sgn, > 0 = sat(sigma/phi)")
+    error_rate: str = param("model", choices=ERROR_RATES, description="how e-dot is obtained (voltage level)")
+    error_filter_s: float = param(0.002, unit="s", symbol="τ_e", gt=0.0,
+                                  description="dirty-derivative time constant")
     name = "smc"
+    title = "SMC"
+    summary = "Sliding-mode velocity loop (paper §8; docs/sliding_mode.md)"
+    state = ("u_eq_1", "u_eq_2", "int_e_v", "int_e_w", "e_v_filtered", "e_w_filtered")
+    Consts = SMCConsts
+    builtin = True
 
-    def __post_init__(self) -> None:
-        for name in ("alpha_v", "alpha_w", "equivalent_filter_s", "error_filter_s"):
-            _check(self, name, positive=True)
-        for name in ("gamma_v", "gamma_w", "boundary_layer_v", "boundary_layer_w"):
-            _check(self, name, nonneg=True)
-        if self.input_level not in INPUT_LEVELS:
-            raise ValueError(f"`input_level` must be one of {INPUT_LEVELS}, got {self.input_level!r}.")
-        if self.error_rate not in ERROR_RATES:
-            raise ValueError(f"`error_rate` must be one of {ERROR_RATES}, got {self.error_rate!r}.")
-
-    def kernel_params(self, nominal: Plant) -> dict[str, float]:
+    def check_plant(self, nominal: Plant) -> None:
         if self.input_level == "voltage" and not nominal.is_dc:
             raise ValueError("`input_level`='voltage' needs DC motors; the plant has ideal torque drives.")
-        return dict(voltage_level=1.0 if self.input_level == "voltage" else 0.0, alpha_v=self.alpha_v, alpha_w=self.alpha_w, gamma_v=self.gamma_v,
-                    gamma_w=self.gamma_w, tau_f=self.equivalent_filter_s,
-                    phi_v=self.boundary_layer_v, phi_w=self.boundary_layer_w,
-                    rate_filter=1.0 if self.error_rate == "filter" else 0.0,
+
+    def sample_period_limit_s(self, *, named: bool = False):
+        taus = [(self.equivalent_filter_s, "equivalent_filter_s")]
+        if self.error_rate == "filter" and self.input_level == "voltage":
+            taus.append((self.error_filter_s, "error_filter_s"))
+        best = min(taus, key=lambda pair: pair[0])
+        return best if named else best[0]
+
+    @classmethod
+    def retune_hints(cls) -> tuple[str, str]:
+        return ("controller.smc.alpha_v, alpha_w, gamma_v, gamma_w",
+                "lower controller.smc.gamma_v, gamma_w or add a boundary layer (controller.smc.boundary_layer_v, "
+                "boundary_layer_w; docs/gains.md)")
+
+    def kernel_values(self, nominal: Plant) -> dict[str, float]:
+        return dict(voltage_level=1.0 if self.input_level == "voltage" else 0.0, alpha_v=self.alpha_v,
+                    alpha_w=self.alpha_w, gamma_v=self.gamma_v, gamma_w=self.gamma_w,
+                    tau_f=self.equivalent_filter_s, phi_v=self.boundary_layer_v,
+                    phi_w=self.boundary_layer_w, rate_filter=1.0 if self.error_rate == "filter" else 0.0,
                     tau_e=self.error_filter_s)
 
 
@@ -173,3 +206,20 @@ def smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn):
         u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
         u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
     return u_r, u_l, (ueq1 - xc[0]) / cc.tau_f, (ueq2 - xc[1]) / cc.tau_f, e_v, e_w, d4, d5, s_v, s_w
+
+
+@jit_inline
+def _smc_kernel_law(k, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max):
+    u_r, u_l, d0, d1, d2, d3, d4, d5, s_v, s_w = smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, k, pn)
+    return u_r, u_l, (d0, d1, d2, d3, d4, d5), s_v, s_w
+
+
+@jit_inline
+def _smc_kernel_init(k, e_v, e_w):
+    """``û_eq`` and the integrals at 0, the error filters at the first error."""
+    return 0.0, 0.0, 0.0, 0.0, e_v, e_w
+
+
+SlidingModeVelocity.law = _smc_kernel_law
+SlidingModeVelocity.init = _smc_kernel_init
+register(SlidingModeVelocity)

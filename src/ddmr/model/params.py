@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from .._params import check_params, param
+
 MOTOR_ASSUMPTION_NOTE = (
     "Motor parameters are ASSUMED (the paper gives none): R_a = 2.2 ohm, L_a = 2.0 mH, "
     "K_t = K_b = 0.0116, N = 30, U_max = 12 V (SPEC section 1.4)."
@@ -69,24 +71,22 @@ class RobotParams:
     1.65
     """
 
-    chassis_mass_kg: float = 0.65
-    wheel_mass_kg: float = 0.05
-    chassis_inertia_kgm2: float = 0.001
-    wheel_inertia_axle_kgm2: float = 0.0005
-    wheel_inertia_diameter_kgm2: float = 0.0012
-    wheel_radius_m: float = 0.10
-    half_track_m: float = 0.275
-    com_offset_m: float = 0.12
+    chassis_mass_kg: float = param(0.65, unit="kg", symbol="m_c", gt=0.0, description="chassis mass")
+    wheel_mass_kg: float = param(0.05, unit="kg", symbol="m_w", ge=0.0, description="mass of one driven wheel")
+    chassis_inertia_kgm2: float = param(0.001, unit="kg m^2", symbol="I_c", ge=0.0,
+                                        description="chassis yaw inertia about its centre of mass")
+    wheel_inertia_axle_kgm2: float = param(0.0005, unit="kg m^2", symbol="I_w", ge=0.0,
+                                           description="wheel inertia about its axle")
+    wheel_inertia_diameter_kgm2: float = param(0.0012, unit="kg m^2", symbol="I_m", ge=0.0,
+                                               description="wheel inertia about a diameter")
+    wheel_radius_m: float = param(0.10, unit="m", symbol="R", gt=0.0, description="wheel radius")
+    half_track_m: float = param(0.275, unit="m", symbol="L", gt=0.0,
+                                description="distance from the axle midpoint to each wheel")
+    com_offset_m: float = param(0.12, unit="m", symbol="d",
+                                description="chassis centre of mass ahead of the axle midpoint")
 
     def __post_init__(self) -> None:
-        _check(self, "chassis_mass_kg", positive=True, unit="kg")
-        _check(self, "wheel_mass_kg", nonneg=True, unit="kg")
-        _check(self, "chassis_inertia_kgm2", nonneg=True, unit="kg m^2")
-        _check(self, "wheel_inertia_axle_kgm2", nonneg=True, unit="kg m^2")
-        _check(self, "wheel_inertia_diameter_kgm2", nonneg=True, unit="kg m^2")
-        _check(self, "wheel_radius_m", positive=True, unit="m")
-        _check(self, "half_track_m", positive=True, unit="m")
-        _check(self, "com_offset_m", unit="m")
+        check_params(self)
 
     @property
     def total_mass_kg(self) -> float:
@@ -148,26 +148,20 @@ class MotorParams:
         ``J_m``, rotor inertia [kg m^2], >= 0; adds ``N^2 J_m`` to ``I_w``. Default 0 (off).
     """
 
-    armature_resistance_ohm: float = 2.2
-    armature_inductance_h: float = 2.0e-3
-    torque_constant_nm_a: float = 0.0116
-    back_emf_constant_v_s_rad: float = 0.0116
-    gear_ratio: float = 30.0
-    supply_voltage_v: float = 12.0
-    gear_efficiency: float = 1.0
-    viscous_friction_nm_s_rad: float = 0.0
-    rotor_inertia_kgm2: float = 0.0
+    armature_resistance_ohm: float = param(2.2, unit="ohm", symbol="R_a", gt=0.0, description="")
+    armature_inductance_h: float = param(2.0e-3, unit="H", symbol="L_a", gt=0.0, description="")
+    torque_constant_nm_a: float = param(0.0116, unit="N m/A", symbol="K_t", gt=0.0, description="")
+    back_emf_constant_v_s_rad: float = param(0.0116, unit="V s/rad", symbol="K_b", gt=0.0, description="")
+    gear_ratio: float = param(30.0, symbol="N", gt=0.0, description="motor turns per wheel turn")
+    supply_voltage_v: float = param(12.0, unit="V", symbol="U_max", gt=0.0, description="armature voltage limit")
+    gear_efficiency: float = param(1.0, symbol="eta", gt=0.0, le=1.0, description="in (0, 1]")
+    viscous_friction_nm_s_rad: float = param(0.0, unit="N m s/rad", symbol="b", ge=0.0,
+                                             description="viscous friction at each wheel")
+    rotor_inertia_kgm2: float = param(0.0, unit="kg m^2", symbol="J_m", ge=0.0,
+                                      description="rotor inertia; adds N^2 J_m to I_w")
 
     def __post_init__(self) -> None:
-        _check(self, "armature_resistance_ohm", positive=True, unit="ohm")
-        _check(self, "armature_inductance_h", positive=True, unit="H")
-        _check(self, "torque_constant_nm_a", positive=True, unit="N m/A")
-        _check(self, "back_emf_constant_v_s_rad", positive=True, unit="V s/rad")
-        _check(self, "gear_ratio", positive=True)
-        _check(self, "supply_voltage_v", positive=True, unit="V")
-        _check(self, "gear_efficiency", positive=True, upper=1.0)
-        _check(self, "viscous_friction_nm_s_rad", nonneg=True, unit="N m s/rad")
-        _check(self, "rotor_inertia_kgm2", nonneg=True, unit="kg m^2")
+        check_params(self)
 
     @property
     def stall_torque_nm(self) -> float:

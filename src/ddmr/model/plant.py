@@ -20,23 +20,55 @@ are then not states (they stay 0 and are dropped from outputs).
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import jit_inline
+from .._vecmath import SINCOS_MAX_ABS
 from .dynamics import body_accelerations, generalized_inertias
 from .kinematics import pose_rates, wheel_speeds
 from .motor import current_rate, saturate
 from .params import MotorParams, RobotParams, _check
 
-X, Y, THETA, V, OMEGA, I_R, I_L, ODO, ENERGY, COPPER = range(10)
-STATE_LABELS = ("x", "y", "theta", "v", "omega", "i_R", "i_L")
-STATE_UNITS = ("m", "m", "rad", "m/s", "rad/s", "A", "A")
-N_STATE = 10    # kernel state: the 7 above, the odometer and the two energies
-N_MEASURED = 8  # the entries a controller may see (the energies are no measurement)
+class StateVar(NamedTuple):
+    """One entry of the kernel state: its label and unit, the bound beyond which a run has
+    diverged (``math.inf``: none), whether the plant's physical state has it (logged as a
+    signal), and whether a controller may measure it."""
 
-ACTUATOR_DC = 0
+    label: str
+    unit: str
+    bound: float = math.inf
+    physical: bool = True
+    measured: bool = True
+    description: str = ""
+
+
+#: The kernel state, declared once: every engine's layout, the logged state signals, what a
+#: controller measures and the divergence bounds come from here.
+KERNEL_STATE = (
+    StateVar("x", "m", description="position of C, the axle midpoint"),
+    StateVar("y", "m"),
+    StateVar("theta", "rad", SINCOS_MAX_ABS, description="heading, integrated (not wrapped)"),
+    StateVar("v", "m/s", 50.0, description="forward speed of C"),
+    StateVar("omega", "rad/s", 500.0, description="yaw rate"),
+    StateVar("i_R", "A", 1000.0, description="armature currents (DC motors only)"),
+    StateVar("i_L", "A", 1000.0),
+    StateVar("odo", "m", physical=False, description="odometer ∫ v dt: the wheel angles are (odo ± L θ)/R"),
+    StateVar("electrical_energy", "J", physical=False, measured=False, description="∫ Σ u_j i_j dt"),
+    StateVar("copper_loss", "J", physical=False, measured=False, description="∫ Σ R_a i_j² dt"),
+)
+X, Y, THETA, V, OMEGA, I_R, I_L, ODO, ENERGY, COPPER = (
+    [v.label for v in KERNEL_STATE].index(n) for n in
+    ("x", "y", "theta", "v", "omega", "i_R", "i_L", "odo", "electrical_energy", "copper_loss"))
+N_STATE = len(KERNEL_STATE)
+STATE_LABELS = tuple(v.label for v in KERNEL_STATE if v.physical)
+STATE_UNITS = tuple(v.unit for v in KERNEL_STATE if v.physical)
+N_MEASURED = sum(v.measured for v in KERNEL_STATE)   # a controller sees the first N_MEASURED
+STATE_BOUNDS = tuple(v.bound for v in KERNEL_STATE)
+
+ACTUATOR_DC = 0        # the ``kind`` of DCMotors and IdealTorque in the compiled rates
 ACTUATOR_TORQUE = 1
 
 
@@ -57,16 +89,40 @@ class PlantConsts(NamedTuple):
     u_max: float    # supply voltage [V] (DC) or torque limit [N m] (torque)
 
 
+class Actuator:
+    """What drives the wheels, declared for the engines: ``kind`` (the branch of the compiled
+    rates, :func:`plant_rates`), the physical states it adds (``n_state``: the first entries
+    of :data:`KERNEL_STATE`), its inputs and their unit, and ``input_limit``."""
+
+    name: str
+    kind: int
+    n_state: int
+    inputs: tuple[str, str]
+    input_unit: str
+
+    @property
+    def input_limit(self) -> float:
+        raise NotImplementedError
+
+
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
-class DCMotors:
+class DCMotors(Actuator):
     """Two armature-voltage-controlled DC motors; input ``(u_R, u_L)`` [V]."""
 
     motor: MotorParams = MotorParams()
     name = "dc"
+    kind = 0
+    n_state = 7
+    inputs = ("u_R", "u_L")
+    input_unit = "V"
+
+    @property
+    def input_limit(self) -> float:
+        return self.motor.supply_voltage_v
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
-class IdealTorque:
+class IdealTorque(Actuator):
     """Ideal current-controlled drives: the commanded wheel torque acts at once, within ``±torque_limit_nm``.
 
     The default limit, 1.9 N m, is about the stall torque of the default (assumed) DC motor.
@@ -74,6 +130,14 @@ class IdealTorque:
 
     torque_limit_nm: float = 1.9
     name = "torque"
+    kind = 1
+    n_state = 5
+    inputs = ("tau_R", "tau_L")
+    input_unit = "N m"
+
+    @property
+    def input_limit(self) -> float:
+        return self.torque_limit_nm
 
     def __post_init__(self) -> None:
         _check(self, "torque_limit_nm", positive=True, unit="N m")
@@ -98,7 +162,7 @@ class Plant:
     def __post_init__(self) -> None:
         if not isinstance(self.robot, RobotParams):
             raise TypeError(f"`robot` must be a RobotParams, got {type(self.robot).__name__}.")
-        if not isinstance(self.actuator, (DCMotors, IdealTorque)):
+        if not isinstance(self.actuator, Actuator):
             raise TypeError(
                 f"`actuator` must be DCMotors or IdealTorque, got {type(self.actuator).__name__}.")
 
@@ -109,7 +173,7 @@ class Plant:
     @property
     def n_state(self) -> int:
         """Number of physical states: 7 with DC motors, 5 with ideal torque."""
-        return 7 if self.is_dc else 5
+        return self.actuator.n_state
 
     @property
     def state_labels(self) -> tuple[str, ...]:
@@ -117,14 +181,12 @@ class Plant:
 
     @property
     def input_labels(self) -> tuple[str, str]:
-        return ("u_R", "u_L") if self.is_dc else ("tau_R", "tau_L")
+        return self.actuator.inputs
 
     @property
     def input_limit(self) -> float:
         """``U_max`` [V] with DC motors, ``τ_max`` [N m] with ideal torque."""
-        if self.is_dc:
-            return self.actuator.motor.supply_voltage_v
-        return self.actuator.torque_limit_nm
+        return self.actuator.input_limit
 
     @property
     def motor(self) -> MotorParams | None:

@@ -7,8 +7,6 @@ import math
 from typing import Any
 
 from ..control.backstepping import Backstepping
-from ..control.pid import PIDGains, PIDVelocity
-from ..control.sliding_mode import SlidingModeVelocity
 from ..control.tracking import TrackingController
 from ..model.params import MotorParams, Payload, RobotParams
 from ..model.plant import DCMotors, IdealTorque, Plant
@@ -30,12 +28,14 @@ class RunSpec:
     disturbances: Disturbances
     sim_kwargs: dict
     metrics: MetricSettings = MetricSettings()
+    backend: Any = None          # MujocoSettings for [plant] model = "mujoco"
 
     def simulate(self, progress=None):
         """:func:`ddmr.simulate` of this run; ``progress(samples_done, samples_total)``."""
         from ..sim.engine import simulate
         return simulate(self.plant, self.controller, self.trajectory, nominal_plant=self.nominal_plant,
-                        disturbances=self.disturbances, progress=progress, **self.sim_kwargs)
+                        disturbances=self.disturbances, progress=progress, backend=self.backend,
+                        **self.sim_kwargs)
 
 
 def _guard(key: str, make):
@@ -56,13 +56,11 @@ def _trajectory(t):
 
 
 def _velocity_loop(c):
-    if c.velocity_loop == "pid":
-        p = c.pid
-        linear = PIDGains(kp=p.kp, ki=p.ki, kd=p.kd)
-        angular = linear if p.angular is None else PIDGains(**p.angular.model_dump())
-        return PIDVelocity(linear=linear, angular=angular, derivative_filter_s=p.derivative_filter_s,
-                           anti_windup=p.anti_windup, tracking_time_s=p.tracking_time_s)
-    return SlidingModeVelocity(**c.smc.model_dump())
+    """The velocity loop of the scenario's ``[controller]``, from its section (the class's
+    ``from_section`` where it has one)."""
+    cls = c.loop_class
+    values = c.loop_section().model_dump()
+    return cls.from_section(values) if hasattr(cls, "from_section") else cls(**values)
 
 
 def _substeps(s: Scenario, real: Plant, controller, trajectory, duration, dist) -> tuple[int, list[str]]:
@@ -71,7 +69,7 @@ def _substeps(s: Scenario, real: Plant, controller, trajectory, duration, dist) 
     small for the plant)."""
     sim = s.simulation
     try:
-        modes = step_modes(real, dist.payloads, controller, loop=s.controller.velocity_loop,
+        modes = step_modes(real, dist.payloads, controller, loop=s.controller.loop_class.name,
                            continuous=sim.mode == "continuous", trajectory=trajectory, duration_s=duration)
     except ArithmeticError as exc:       # numbers at the edge of the floats (R = 1e-200 ...)
         return 1, [f"robot: these values give no finite plant constants (M_v = m + 2 I_w/R^2, ...): "
@@ -103,7 +101,7 @@ def build(s: Scenario) -> RunSpec:
     controller = _guard("controller", lambda: TrackingController(
         kinematic=Backstepping(**s.controller.kinematic.model_dump()),
         velocity=_velocity_loop(s.controller)))
-    _guard(f"controller.{s.controller.velocity_loop}", lambda: controller.consts(nominal))
+    _guard(f"controller.{s.controller.loop_class.name}", lambda: controller.consts(nominal))
     trajectory = _guard("trajectory", lambda: _trajectory(s.trajectory))
     d = s.disturbances
     noise = None
@@ -139,7 +137,7 @@ def build(s: Scenario) -> RunSpec:
     if sim.mode == "sampled":
         limit, field = controller.sample_period_limit_s(named=True)
         if sim.control_period_s > limit * (1 + 1e-12):
-            key = f"controller.{s.controller.velocity_loop}.{field}"
+            key = f"controller.{s.controller.loop_class.name}.{field}"
             unset = ", unset: sqrt(T_i T_d) of kp, ki, kd" if field == "tracking_time_s" and \
                 s.controller.pid.tracking_time_s is None else ""
             problems.insert(0, f"simulation.control_period_s: {sim.control_period_s} s exceeds the controller's "
@@ -148,5 +146,12 @@ def build(s: Scenario) -> RunSpec:
     if problems:
         from .load import ScenarioError
         raise ScenarioError(problems)
+    backend = _guard("plant", s.plant.settings)
+    if backend is not None:
+        period, step = sim.control_period_s, backend.timestep_s
+        if abs(period / step - round(period / step)) > 1e-9 * (period / step):
+            from .load import ScenarioError
+            raise ScenarioError([f"plant.timestep_s: {step:g} s does not divide simulation.control_period_s "
+                                 f"= {period:g} s into whole MuJoCo steps"])
     return RunSpec(real, nominal, controller, trajectory, dist, kwargs,
-                   MetricSettings(**s.metrics.model_dump()))
+                   MetricSettings(**s.metrics.model_dump()), backend)

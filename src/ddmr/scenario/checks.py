@@ -504,11 +504,7 @@ def outcome_warnings(scenario, metrics: dict, *, diverged: bool = False) -> list
     settings = getattr(scenario, "metrics", None)
     radius = getattr(settings, "capture_radius_m", 0.05)
     late = getattr(settings, "late_after_s", 10.0)
-    loop = scenario.controller.velocity_loop
-    gains = "controller.pid.kp, ki, kd" if loop == "pid" else "controller.smc.alpha_v, alpha_w, gamma_v, gamma_w"
-    calmer = ("lower the gains (controller.pid.kp, ki, kd; docs/gains.md)" if loop == "pid" else
-              "lower controller.smc.gamma_v, gamma_w or add a boundary layer (controller.smc.boundary_layer_v, "
-              "boundary_layer_w; docs/gains.md)")
+    gains, calmer = scenario.controller.loop_class.retune_hints()
     if "capture_time_s" in metrics and metrics["capture_time_s"] is None:
         worst = metrics.get("max_position_error_late_m")
         out.append(f"the robot never captured the path: its position error did not stay below "

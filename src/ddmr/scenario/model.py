@@ -18,6 +18,7 @@ from pydantic_core import PydanticCustomError
 
 from .._numbers import NOT_FINITE, PLAIN_NUMBER
 from ..sim.engine import MAX_SAMPLES, SIGNAL_UNITS
+from ..model.params import MotorParams, RobotParams
 from ..sim.integrators import INTEGRATORS
 
 
@@ -32,33 +33,6 @@ Num = Annotated[float, Strict()]
 Pos = Annotated[float, Strict(), Field(gt=0)]
 NonNeg = Annotated[float, Strict(), Field(ge=0)]
 Flag = Annotated[bool, Strict()]
-
-
-class Robot(Section):
-    """Mass and geometry (paper Table A1)."""
-
-    chassis_mass_kg: Pos = Field(0.65, description="m_c, chassis mass [kg]")
-    wheel_mass_kg: NonNeg = Field(0.05, description="m_w, mass of one driven wheel [kg]")
-    chassis_inertia_kgm2: NonNeg = Field(0.001, description="I_c, chassis yaw inertia about its centre of mass [kg m^2]")
-    wheel_inertia_axle_kgm2: NonNeg = Field(0.0005, description="I_w, wheel inertia about its axle [kg m^2]")
-    wheel_inertia_diameter_kgm2: NonNeg = Field(0.0012, description="I_m, wheel inertia about a diameter [kg m^2]")
-    wheel_radius_m: Pos = Field(0.10, description="R, wheel radius [m]")
-    half_track_m: Pos = Field(0.275, description="L, distance from the axle midpoint to each wheel [m]")
-    com_offset_m: Num = Field(0.12, description="d, chassis centre of mass ahead of the axle midpoint [m]")
-
-
-class Motors(Section):
-    """DC motors, one per wheel. The defaults are ASSUMED (the paper gives none): a run's metadata.json and figures state the values used and which were not set."""
-
-    armature_resistance_ohm: Pos = Field(2.2, description="R_a [ohm]")
-    armature_inductance_h: Pos = Field(2.0e-3, description="L_a [H]")
-    torque_constant_nm_a: Pos = Field(0.0116, description="K_t [N m/A]")
-    back_emf_constant_v_s_rad: Pos = Field(0.0116, description="K_b [V s/rad]")
-    gear_ratio: Pos = Field(30.0, description="N, motor turns per wheel turn [-]")
-    supply_voltage_v: Pos = Field(12.0, description="U_max: armature voltage limit [V]")
-    gear_efficiency: Annotated[float, Field(gt=0, le=1)] = Field(1.0, description="eta in (0, 1] [-]")
-    viscous_friction_nm_s_rad: NonNeg = Field(0.0, description="b, viscous friction at each wheel [N m s/rad]")
-    rotor_inertia_kgm2: NonNeg = Field(0.0, description="J_m, rotor inertia; adds N^2 J_m to I_w [kg m^2]")
 
 
 class Actuator(Section):
@@ -217,6 +191,80 @@ Trajectory = Annotated[Union[SineThenLineTrajectory, LineTrajectory, CircleTraje
 TRAJECTORY_KINDS = ("sine_then_line", "line", "circle", "figure_eight", "waypoints")
 
 
+def _annotation(d: dict):
+    """The pydantic type of a controller parameter's declaration (:func:`ddmr.control.param`)."""
+    import dataclasses
+    import types as pytypes
+
+    t = d["type"]
+    if isinstance(t, str):
+        t = eval(t, {"float": float, "int": int, "bool": bool, "str": str, "None": None})  # noqa: S307
+    optional = isinstance(t, pytypes.UnionType) and type(None) in t.__args__
+    if optional:
+        t = next(a for a in t.__args__ if a is not type(None))
+    if dataclasses.is_dataclass(t):
+        base = section_model(t)
+    elif d.get("choices"):
+        base = Literal[tuple(d["choices"])]
+    elif t is bool:
+        base = Flag
+    elif t in (float, int):
+        bounds = {k: d[k] for k in ("gt", "ge", "le") if d.get(k) is not None}
+        base = Annotated[float, Strict(), Field(**bounds)]
+    else:
+        base = t
+    return base | None if optional or d["default"] is None else base
+
+
+def _describe(d: dict) -> str:
+    head = (f"{d['symbol']}, {d['description']}" if d["description"] else d["symbol"]) if d.get("symbol") \
+        else d["description"]
+    unit = d.get("unit")
+    if unit == "-" and d.get("type") in (float, "float") and not d.get("choices"):
+        return f"{head} [-]"
+    return f"{head} [{unit}]" if unit not in (None, "-", "") else head
+
+
+@functools.cache
+def section_model(cls, doc: str | None = None, name: str | None = None) -> type[Section]:
+    """The scenario section of a class of parameters (a controller, a robot, a motor),
+    generated from its declarations (:func:`ddmr._params.param`; or the class's own
+    ``section_declarations()``)."""
+    from .._params import declarations
+    decls = (cls.section_declarations() if hasattr(cls, "section_declarations")
+             else {n: d for n, d in declarations(cls).items() if d["section"]})
+    fields = {}
+    for key, d in decls.items():
+        default = d["default"]
+        if default is dataclasses_missing():
+            fields[key] = (_annotation(d), Field(description=_describe(d)))
+        else:
+            fields[key] = (_annotation(d), Field(default, description=_describe(d)))
+    doc = doc or getattr(cls, "summary", "") or (cls.__doc__ or "").strip().splitlines()[0]
+    return create_model(name or f"{cls.__name__}Section", __base__=Section, __doc__=doc, **fields)
+
+
+def dataclasses_missing():
+    import dataclasses
+    return dataclasses.MISSING
+
+
+def _controller_model():
+    from ..control.protocol import REGISTRY
+    builtin = {name: cls for name, cls in REGISTRY.items() if cls.builtin}
+    fields = {name: (section_model(cls), Field(default_factory=section_model(cls),
+                                               description=f"{cls.title}: {cls.summary}"))
+              for name, cls in builtin.items()}
+    return create_model("Controller", __base__=_ControllerBase, __doc__=(
+        "Kinematic backstepping outside, a velocity loop inside."), **fields)
+
+
+Robot = section_model(RobotParams, "Mass and geometry (paper Table A1).", "Robot")
+Motors = section_model(MotorParams, (
+    "DC motors, one per wheel. The defaults are ASSUMED (the paper gives none): a run's metadata.json and "
+    "figures state the values used and which were not set."), "Motors")
+
+
 class Kinematic(Section):
     """Kinematic backstepping (Kanayama) gains, paper Table A2."""
 
@@ -225,48 +273,87 @@ class Kinematic(Section):
     k3: Pos = Field(25.0, description="heading gain [1/m]")
 
 
-class PIDChannel(Section):
-    """PID gains of one channel."""
+class _ControllerBase(Section):
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False, validate_default=True, strict=False)
 
-    kp: NonNeg = Field(95.0, description="proportional gain [V or N m per m/s or rad/s]")
-    ki: NonNeg = Field(65.0, description="integral gain [.. per s]")
-    kd: NonNeg = Field(2.55, description="derivative gain [.. s]")
-
-
-class PID(Section):
-    """PID velocity loop; kp, ki, kd act on both channels unless `angular` is given."""
-
-    kp: NonNeg = Field(95.0, description="proportional gain [V or N m per m/s or rad/s]")
-    ki: NonNeg = Field(65.0, description="integral gain [.. per s]")
-    kd: NonNeg = Field(2.55, description="derivative gain [.. s]")
-    angular: PIDChannel | None = Field(None, description="separate gains for the omega channel")
-    derivative_filter_s: Pos = Field(0.005, description="tau_d, derivative low-pass time constant [s]")
-    anti_windup: Flag = Field(True, description="back-calculation anti-windup on/off")
-    tracking_time_s: Pos | None = Field(None, description="T_t [s]; unset: sqrt(T_i T_d)")
-
-
-class SMC(Section):
-    """Sliding-mode velocity loop (docs/sliding_mode.md)."""
-
-    alpha_v: Pos = Field(300.0, description="alpha_1, sliding surface slope, v channel [1/s]")
-    alpha_w: Pos = Field(300.0, description="alpha_2, sliding surface slope, omega channel [1/s]")
-    gamma_v: NonNeg = Field(55.0, description="Gamma_1, switching gain, v channel")
-    gamma_w: NonNeg = Field(55.0, description="Gamma_2, switching gain, omega channel")
-    input_level: Literal["torque", "voltage"] = Field("torque", description="where the law acts")
-    equivalent_filter_s: Pos = Field(0.005, description="tau_f, low-pass on the equivalent control (Eq 34) [s]")
-    boundary_layer_v: NonNeg = Field(0.0, description="phi, v channel: 0 = sgn, > 0 = sat(sigma/phi)")
-    boundary_layer_w: NonNeg = Field(0.0, description="phi, omega channel: 0 = sgn, > 0 = sat(sigma/phi)")
-    error_rate: Literal["model", "filter"] = Field("model", description="how e-dot is obtained (voltage level)")
-    error_filter_s: Pos = Field(0.002, description="tau_e, dirty-derivative time constant [s]")
-
-
-class Controller(Section):
-    """Kinematic backstepping outside, a velocity loop inside."""
-
-    velocity_loop: Literal["pid", "smc"] = Field("pid", description="which velocity loop runs")
+    velocity_loop: str = Field("pid", description=(
+        "which velocity loop runs: one of ddmr's (pid, smc, sta, computed_torque) or a user's own, "
+        "\"FILE.py:CLASS\" (the file relative to the scenario file; its parameters in [controller.NAME], "
+        "NAME its class's `name`; docs/extending.md)"))
     kinematic: Kinematic = Kinematic()
-    pid: PID = PID()
-    smc: SMC = SMC()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _user_loop(cls, data, info: ValidationInfo):
+        if isinstance(data, dict) and isinstance(data.get("velocity_loop"), str):
+            from ..control.user import resolve_loop
+            resolve_loop(data["velocity_loop"], Path((info.context or {}).get("base_dir", ".")))
+        return data
+
+    @field_validator("velocity_loop")
+    @classmethod
+    def _known_loop(cls, v, info: ValidationInfo):
+        """A loop name, or a user's ``FILE.py:CLASS``, imported and made absolute (so that
+        the resolved scenario, a run's results and a sweep's workers find the file)."""
+        from ..control.user import absolute_spec, resolve_loop
+        base = Path((info.context or {}).get("base_dir", "."))
+        resolve_loop(v, base)
+        return absolute_spec(v, base)
+
+    @model_validator(mode="after")
+    def _user_section(self, info: ValidationInfo):
+        from ..control.user import resolve_loop
+        loop = resolve_loop(self.velocity_loop, Path((info.context or {}).get("base_dir", ".")))
+        extra = dict(self.__pydantic_extra__ or {})
+        own = loop.name if not loop.builtin else None
+        unknown = [k for k in extra if k != own]
+        if unknown:
+            raise PydanticCustomError("extra_forbidden", f"unknown key(s) {unknown} in [controller]")
+        if own is not None:
+            try:
+                section = section_model(loop).model_validate(extra.get(own, {}), context=info.context)
+            except ValidationError as exc:
+                err = exc.errors()[0]
+                where = ".".join(str(p) for p in err["loc"])
+                got = f" (got {err['input']!r})" if "input" in err and err["type"] != "missing" else ""
+                raise ValueError(f"controller.{own}{'.' + where if where else ''}: {err['msg']}{got}") from None
+            self.__pydantic_extra__[own] = section
+        return self
+
+    @property
+    def loop_class(self):
+        """The class of the velocity loop that runs."""
+        from ..control.user import resolve_loop
+        return resolve_loop(self.velocity_loop, None)
+
+    def loop_section(self):
+        """The validated section of the velocity loop that runs."""
+        return getattr(self, self.loop_class.name)
+
+
+Controller = _controller_model()
+
+
+class PlantModel(Section):
+    """Which model of the robot's body is simulated."""
+
+    model: Literal["reduced", "mujoco"] = Field("reduced", description=(
+        "reduced: the reduced Lagrange dynamics, wheels that never slip (SPEC section 1); mujoco: a MuJoCo "
+        "multibody, wheels held by friction on the ground, the same DC motors (single runs only, sampled mode; "
+        "pip install mujoco)"))
+    friction: Pos = Field(1.0, description="wheel-ground Coulomb friction coefficient (model = mujoco) [-]")
+    timestep_s: Pos = Field(1e-4, description="MuJoCo's time step; the control period must be a whole number of them [s]")
+    support: Literal["level", "casters"] = Field("level", description=(
+        "level: ideal casters that hold the chassis level; casters: a free body on two frictionless casters"))
+    contact_impedance: Annotated[float, Strict(), Field(gt=0, lt=1)] = Field(0.99, description="MuJoCo solimp: closer to 1 is harder [-]")
+    impratio: Annotated[float, Strict(), Field(ge=1)] = Field(100.0, description="frictional/normal impedance ratio [-]")
+
+    def settings(self):
+        """The :class:`ddmr.model.mujoco_plant.MujocoSettings`, or None for the reduced model."""
+        if self.model == "reduced":
+            return None
+        from ..model.mujoco_plant import MujocoSettings
+        return MujocoSettings(**self.model_dump(exclude={"model"}))
 
 
 class PayloadEvent(Section):
@@ -442,6 +529,7 @@ class Scenario(Section):
     robot: Robot = Robot()
     motors: Motors = Motors()
     actuator: Actuator = Actuator()
+    plant: PlantModel = PlantModel()
     trajectory: Trajectory = Field(default_factory=lambda: SineThenLineTrajectory(kind="sine_then_line"))
     controller: Controller = Controller()
     disturbances: Disturbances = Disturbances()
@@ -488,6 +576,8 @@ class Scenario(Section):
             if bad:
                 raise ValueError(f"{', '.join(bad)}: only a sampled controller has these; "
                                  "set simulation.mode = 'sampled' (got 'continuous')")
+        if self.plant.model == "mujoco" and not sampled:
+            raise ValueError("plant.model: 'mujoco' needs simulation.mode = 'sampled' (got 'continuous')")
         if self.smc_needs_dc and self.actuator.kind != "dc":
             raise ValueError("controller.smc.input_level: 'voltage' needs actuator.kind = 'dc' (got 'torque')")
         return self

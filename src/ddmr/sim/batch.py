@@ -27,25 +27,20 @@ import numba
 import numpy as np
 
 from .._jit import jit, jit_inline
-from .._vecmath import fmax
-from ..control.tracking import N_CTRL_STATE, ControllerConsts, controller_law
+from .._layout import flatten, layout, unflatten, unflatten_head
+from ..control.tracking import N_CTRL_STATE, TrackingController, controller_law
 from ..model.motor import saturate
-from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_MEASURED, N_STATE, OMEGA, V, PlantConsts,
+from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
                            plant_rk4_step, wheel_drive_torques)
 from ..control.backstepping import tracking_errors
 from .engine import (_LOG_LABELS, COLUMN, _diverged, _phase_consts, _run_kernel, draw_noise, measured,
                      reference_grid, run_inputs)
 from .integrators import get_integrator
-from .windows import MAX_LANDINGS, MetricSettings
+from .kernels import kernels
+from .streaming import (METRIC_KEYS, N_ACC, _metrics_add, _metrics_finish, _metrics_reset,  # noqa: F401
+                        position_error, series_metrics)
+from .windows import MetricSettings
 
-METRIC_KEYS = ("e_x_iae", "e_x_ise", "e_x_itae", "e_x_rms", "e_x_max",
-               "e_y_iae", "e_y_ise", "e_y_itae", "e_y_rms", "e_y_max",
-               "e_theta_iae", "e_theta_ise", "e_theta_itae", "e_theta_rms", "e_theta_max",
-               "max_position_error_late_m", "capture_time_s",
-               "tau_R_peak_nm", "tau_R_rms_nm", "tau_L_peak_nm", "tau_L_rms_nm",
-               "electrical_energy_j", "supply_saturated_fraction",
-               "copper_loss_j", "command_limited_fraction", "control_total_variation_v_per_s") + tuple(
-    f"payload{p}_{k}" for p in range(1, MAX_LANDINGS + 1) for k in ("max_position_error_m", "recovery_time_s"))
 _N_LOG = len(_LOG_LABELS)
 # columns of the log that the metrics read
 _CT, _CXR, _CX, _CIR = COLUMN["t"], COLUMN["x_r"], COLUMN["x"], COLUMN["i_R"]
@@ -54,161 +49,23 @@ _CLIM, _CU, _CTAU, _CE, _CEN = (COLUMN["command_limited"], COLUMN["u_R"], COLUMN
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _cc_from_row(r):
-    return ControllerConsts(int(r[0]), r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10],
-                            r[11], r[12], r[13], r[14], r[15], r[16], r[17], r[18], r[19], r[20],
-                            r[21], r[22], r[23], r[24], r[25], r[26], r[27], r[28], r[29], r[30])
-
-
-# Running sums of one run's metrics: ``acc[base + j * stride]`` for row j below.
-_A_ERR = 0          # per error (3): IAE, ISE, ITAE, Σe², max|e|
-_A_EPREV = 15       # the previous sample's errors (3)
-_A_LATE = 18        # largest position error in the late window [m] (-1: none yet)
-_A_OUT = 19         # last sample outside the capture radius (-1: none)
-_A_TAU = 20         # peak |τ_R|, |τ_L| (2), then Σ τ_R², Σ τ_L² (2)
-_A_SAT = 24         # samples at the supply limit
-_A_LIM = 25         # samples in the command limiter
-_A_TV = 26          # Σ |Δu_R| + |Δu_L|
-_A_UPREV = 27       # the previous sample's u_R, u_L (2)
-_A_TPREV = 29       # the previous sample's time
-_A_WIN = 30         # per landing window (MAX_LANDINGS): largest position error, last sample outside
-N_ACC = _A_WIN + 2 * MAX_LANDINGS
-
-
-@jit_inline
-def _metrics_reset(acc, base, stride):
-    for j in range(N_ACC):
-        acc[base + j * stride] = 0.0
-    acc[base + _A_LATE * stride] = -1.0
-    acc[base + _A_OUT * stride] = -1.0
-    for j in range(MAX_LANDINGS):
-        acc[base + (_A_WIN + 2 * j) * stride] = -1.0
-        acc[base + (_A_WIN + 2 * j + 1) * stride] = -1.0
-
-
-@jit_inline
-def _error_add(acc, base, stride, m, k, e, t, t_prev):
-    a = base + 5 * m * stride
-    ep = acc[base + (_A_EPREV + m) * stride]
-    acc[a + 3 * stride] += e * e
-    acc[a + 4 * stride] = fmax(acc[a + 4 * stride], abs(e))
-    if k > 0:
-        dt = t - t_prev
-        acc[a] += 0.5 * dt * (abs(e) + abs(ep))
-        acc[a + stride] += 0.5 * dt * (e * e + ep * ep)
-        acc[a + 2 * stride] += 0.5 * dt * (t * abs(e) + t_prev * abs(ep))
-    acc[base + (_A_EPREV + m) * stride] = e
-
-
-@jit_inline
-def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, tau_r, tau_l, u_max,
-                 limited, phase, late_after, capture):
-    """Add logged sample ``k`` (time ``t`` [s], payload phase ``phase``: 0 before the first
-    landing) to a run's running sums, the N_ACC values ``acc[base + j * stride]`` (rows
-    ``_A_*``). ``e_*`` are the true-pose errors, ``u_*`` the applied (saturated) inputs.
-    Branch-free where it matters, so that a loop over runs vectorises."""
-    t_prev = acc[base + _A_TPREV * stride]
-    _error_add(acc, base, stride, 0, k, e_x, t, t_prev)
-    _error_add(acc, base, stride, 1, k, e_y, t, t_prev)
-    _error_add(acc, base, stride, 2, k, e_th, t, t_prev)
-    late = acc[base + _A_LATE * stride]
-    acc[base + _A_LATE * stride] = pos_err if (t >= late_after - 1e-9 and pos_err > late) else late
-    outside = pos_err >= capture
-    last_out = acc[base + _A_OUT * stride]
-    acc[base + _A_OUT * stride] = float(k) if outside else last_out
-    acc[base + _A_TAU * stride] = fmax(acc[base + _A_TAU * stride], abs(tau_r))
-    acc[base + (_A_TAU + 1) * stride] = fmax(acc[base + (_A_TAU + 1) * stride], abs(tau_l))
-    acc[base + (_A_TAU + 2) * stride] += tau_r * tau_r
-    acc[base + (_A_TAU + 3) * stride] += tau_l * tau_l
-    acc[base + _A_SAT * stride] += 1.0 if fmax(abs(u_r), abs(u_l)) >= u_max * (1.0 - 1e-9) else 0.0
-    acc[base + _A_LIM * stride] += limited
-    if k > 0:
-        acc[base + _A_TV * stride] += (abs(u_r - acc[base + _A_UPREV * stride])
-                                       + abs(u_l - acc[base + (_A_UPREV + 1) * stride]))
-    acc[base + _A_UPREV * stride] = u_r
-    acc[base + (_A_UPREV + 1) * stride] = u_l
-    for j in range(MAX_LANDINGS):
-        here = phase == j + 1.0
-        a = base + (_A_WIN + 2 * j) * stride
-        top = acc[a]
-        acc[a] = pos_err if (here and pos_err > top) else top
-        last = acc[a + stride]
-        acc[a + stride] = float(k) if (here and outside) else last
-    acc[base + _A_TPREV * stride] = t
-
-
-@jit_inline
-def _metrics_finish(acc, base, stride, n, period, dc, energy, copper, landing, out):
-    """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none.
-    ``energy``, ``copper``: the run's final energy states [J]; ``landing``: the control
-    step of each payload phase (``landing[0] = 0``; unused entries > n)."""
-    for m in range(3):
-        for j in range(3):
-            out[5 * m + j] = acc[base + (5 * m + j) * stride]
-        out[5 * m + 3] = math.sqrt(acc[base + (5 * m + 3) * stride] / n)
-        out[5 * m + 4] = acc[base + (5 * m + 4) * stride]
-    late = acc[base + _A_LATE * stride]
-    out[15] = late if late >= 0.0 else math.nan
-    last_out = int(acc[base + _A_OUT * stride])
-    out[16] = math.nan if last_out == n - 1 else (last_out + 1) * period
-    out[17] = acc[base + _A_TAU * stride]
-    out[18] = math.sqrt(acc[base + (_A_TAU + 2) * stride] / n)
-    out[19] = acc[base + (_A_TAU + 1) * stride]
-    out[20] = math.sqrt(acc[base + (_A_TAU + 3) * stride] / n)
-    out[21] = energy if dc else math.nan
-    out[22] = acc[base + _A_SAT * stride] / n
-    out[23] = copper if dc else math.nan
-    out[24] = acc[base + _A_LIM * stride] / n
-    span = (n - 1) * period
-    out[25] = 0.5 * acc[base + _A_TV * stride] / span if span > 0.0 else math.nan
-    for j in range(MAX_LANDINGS):
-        out[26 + 2 * j] = math.nan
-        out[27 + 2 * j] = math.nan
-        if j + 1 < landing.shape[0] and landing[j + 1] < n:
-            first = landing[j + 1]
-            end = min(n, landing[j + 2]) if j + 2 < landing.shape[0] else n
-            out[26 + 2 * j] = acc[base + (_A_WIN + 2 * j) * stride]
-            last = int(acc[base + (_A_WIN + 2 * j + 1) * stride])
-            if last < first:
-                out[27 + 2 * j] = 0.0
-            elif last < end - 1:
-                out[27 + 2 * j] = (last + 1 - first) * period
-    for j in range(out.shape[0]):
-        if not math.isfinite(out[j]):
-            out[j] = math.nan
-
-
-@jit_inline
-def position_error(x_r, y_r, x, y):
-    """``|(x_r − x, y_r − y)|`` [m] (``sqrt``, not ``hypot``: it vectorises)."""
-    dx = x_r - x
-    dy = y_r - y
-    return math.sqrt(dx * dx + dy * dy)
-
-
-@numba.njit(cache=True, error_model="numpy")
 def log_metrics(log, n, period, dc, u_max, late_after, capture, landing, out):
-    """:data:`METRIC_KEYS` of a completed log's ``n`` rows, as
-    :func:`ddmr.analysis.metrics.run_metrics` computes them (trapezoid rule); ``landing``:
-    the control step at which each payload phase starts (``landing[0] = 0``)."""
-    acc = np.empty(N_ACC)
-    _metrics_reset(acc, 0, 1)
-    phase = 0
+    """:data:`METRIC_KEYS` of a completed log's ``n`` rows (:func:`ddmr.sim.streaming.series_metrics`
+    on its columns); ``landing``: the control step at which each payload phase starts."""
+    pe = np.empty(n)
     for k in range(n):
-        while phase + 1 < landing.shape[0] and k >= landing[phase + 1]:
-            phase += 1
-        r = log[k]
-        _metrics_add(acc, 0, 1, k, r[_CT], r[_CE], r[_CE + 1], r[_CE + 2],
-                     position_error(r[_CXR], r[_CXR + 1], r[_CX], r[_CX + 1]),
-                     r[_CU], r[_CU + 1], r[_CTAU], r[_CTAU + 1], u_max, r[_CLIM], float(phase), late_after, capture)
-    _metrics_finish(acc, 0, 1, n, period, dc, log[n - 1, _CEN], log[n - 1, _CEN + 1], landing, out)
+        pe[k] = position_error(log[k, _CXR], log[k, _CXR + 1], log[k, _CX], log[k, _CX + 1])
+    series_metrics(n, period, log[:, _CE], log[:, _CE + 1], log[:, _CE + 2], pe, log[:, _CU], log[:, _CU + 1],
+                   log[:, _CTAU], log[:, _CTAU + 1], log[:, _CLIM], dc, log[n - 1, _CEN], log[n - 1, _CEN + 1],
+                   u_max, late_after, capture, landing, out)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
                   jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, windows, out, ok,
                   trace_every, traces):
-    """Any mode and integrator: each run through :func:`ddmr.sim.engine._run_kernel`."""
+    """Any mode and integrator: each run through :func:`ddmr.sim.engine._run_kernel`; the
+    controller constants of run ``i`` are ``cc_rows[i]``, flattened from ``_CC0``'s type."""
     for i in numba.prange(z0.shape[0]):
         log = np.empty((n_steps + 1, _N_LOG))
         noise = np.zeros((n_steps + 1, 5))
@@ -217,7 +74,7 @@ def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b
         z = z0[i].copy()
         rows = _run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
                            phases[i], phase_steps[i], jumps[i], _phase_consts(pn_rows[i]),
-                           _cc_from_row(cc_rows[i]), noise, cpr, delay, log)
+                           unflatten(cc_rows[i], 0, 1, _CC0), noise, cpr, delay, log)
         ok[i] = rows > 0
         if rows > 0:
             log_metrics(log, rows, period, dc, u_max[i], windows[i, 0], windows[i, 1], phase_steps[i], out[i])
@@ -233,24 +90,34 @@ def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b
 LANES = 16
 MIN_LANE_RUNS = 4     # below this, one run at a time is cheaper than a group of LANES lanes
 _N_PC = len(PlantConsts._fields)
-_N_CC = len(ControllerConsts._fields)
-_S = 0                        # plant state (N_STATE)
-_U = _S + N_STATE             # held command u_R, u_L (2)
-_PC = _U + 2                  # plant constants of the current payload phase (_N_PC)
-_XC = _PC + _N_PC             # controller state (N_CTRL_STATE)
-_PN = _XC + N_CTRL_STATE      # the controller's nominal plant constants (_N_PC)
-_CC = _PN + _N_PC             # controller constants (_N_CC; the loop kind is passed, not read)
-_NZ = _CC + _N_CC             # this sample's measurement noise (5)
-_CNT = _NZ + 5                # previous encoder counts (2)
-_PE = _CNT + 2                # position error of this sample
-_UMAX = _PE + 1               # supply (or torque) limit of the run, for the saturation metric
-_LIVE = _UMAX + 1             # 1 while the run has not diverged
-_BAD = _LIVE + 1              # 1 where the state just left its bounds
-_CMD = _BAD + 1               # this sample's raw command, before the delay queue (2)
-_PHASE = _CMD + 2             # the payload phase (0 before the first landing)
-_WIN = _PHASE + 1             # metric settings: late window start [s], capture radius [m]
-_ACC = _WIN + 2               # running metric sums (N_ACC)
-_W_ROWS = _ACC + N_ACC
+_W = layout(
+    S=N_STATE,              # plant state
+    U=2,                    # held command u_R, u_L
+    PC=_N_PC,               # plant constants of the current payload phase
+    XC=N_CTRL_STATE,        # controller state
+    PN=_N_PC,               # the controller's nominal plant constants
+    NZ=5,                   # this sample's measurement noise
+    CNT=2,                  # previous encoder counts
+    PE=1,                   # position error of this sample
+    UMAX=1,                 # supply (or torque) limit of the run, for the saturation metric
+    LIVE=1,                 # 1 while the run has not diverged
+    BAD=1,                  # 1 where the state just left its bounds
+    CMD=2,                  # this sample's raw command, before the delay queue
+    PHASE=1,                # the payload phase (0 before the first landing)
+    WIN=2,                  # metric settings: late window start [s], capture radius [m]
+    ACC=N_ACC,              # running metric sums
+    CC=0)                   # controller constants, last: their size is the controller's
+_S, _U, _PC, _XC, _PN, _NZ, _CNT, _PE, _UMAX, _LIVE, _BAD, _CMD, _PHASE, _WIN, _ACC, _CC = (
+    _W[k] for k in ("S", "U", "PC", "XC", "PN", "NZ", "CNT", "PE", "UMAX", "LIVE", "BAD", "CMD", "PHASE", "WIN",
+                    "ACC", "CC"))
+# Templates of the tuples read from the lanes. ``_CC0`` has the type of the controller
+# constants of ddmr's own loops; the kernels for a user's loop are copies whose ``_CC0``
+# has that loop's type (:mod:`ddmr.sim.kernels`).
+_PC0 = Plant().consts()
+_CC0 = TrackingController().consts(Plant())
+_STATE = (0.0,) * N_STATE
+_CTRL_STATE = (0.0,) * N_CTRL_STATE
+_NOISE = (0.0,) * 5
 
 
 @jit_inline
@@ -260,36 +127,25 @@ def _lane(w, row, l):
 
 @jit_inline
 def _lane_state(w, row, l):
-    b = row * LANES + l
-    return (w[b], w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES], w[b + 4 * LANES],
-            w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES], w[b + 8 * LANES], w[b + 9 * LANES])
+    return unflatten(w, row * LANES + l, LANES, _STATE)
 
 
 @jit_inline
 def _lane_controller_state(w, row, l):
-    b = row * LANES + l
-    return (w[b], w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES],
-            w[b + 4 * LANES], w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES])
+    return unflatten(w, row * LANES + l, LANES, _CTRL_STATE)
 
 
 @jit_inline
 def _lane_plant(w, row, l, actuator):
-    b = row * LANES + l
-    return PlantConsts(actuator, w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES], w[b + 4 * LANES],
-                       w[b + 5 * LANES], w[b + 6 * LANES], w[b + 7 * LANES], w[b + 8 * LANES],
-                       w[b + 9 * LANES], w[b + 10 * LANES], w[b + 11 * LANES])
+    """The plant constants of lane ``l`` (its actuator kind, the same in every lane, given)."""
+    return unflatten_head(w, row * LANES + l, LANES, _PC0, actuator)
 
 
 @jit_inline
-def _lane_controller(w, row, l, loop):
-    b = row * LANES + l
-    return ControllerConsts(
-        loop, w[b + LANES], w[b + 2 * LANES], w[b + 3 * LANES], w[b + 4 * LANES], w[b + 5 * LANES],
-        w[b + 6 * LANES], w[b + 7 * LANES], w[b + 8 * LANES], w[b + 9 * LANES], w[b + 10 * LANES],
-        w[b + 11 * LANES], w[b + 12 * LANES], w[b + 13 * LANES], w[b + 14 * LANES], w[b + 15 * LANES],
-        w[b + 16 * LANES], w[b + 17 * LANES], w[b + 18 * LANES], w[b + 19 * LANES], w[b + 20 * LANES],
-        w[b + 21 * LANES], w[b + 22 * LANES], w[b + 23 * LANES], w[b + 24 * LANES], w[b + 25 * LANES],
-        w[b + 26 * LANES], w[b + 27 * LANES], w[b + 28 * LANES], w[b + 29 * LANES], w[b + 30 * LANES])
+def _lane_controller(w, row, l, kind):
+    """The controller constants of lane ``l`` (its loop's kind, the same in every lane,
+    given: a branch on it is then the same for all lanes)."""
+    return unflatten_head(w, row * LANES + l, LANES, _CC0, kind)
 
 
 @jit_inline
@@ -299,7 +155,7 @@ def _set_rows(w, row, l, values):
 
 
 @jit_inline
-def _lanes_sample(w, k, ref, cpr, period, delay, actuator, loop):
+def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind):
     """Every lane at sample ``k``: measurement, controller (the command into ``_CMD``, and
     into ``_U`` at once without delay; zero for a lane that diverged), then the sample into
     the running metric sums, with the held command of ``_U`` and the errors of the true pose."""
@@ -308,12 +164,11 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, loop):
         s = _lane_state(w, _S, l)
         pn = _lane_plant(w, _PN, l, actuator)
         pc = _lane_plant(w, _PC, l, actuator)
-        noise = (_lane(w, _NZ, l), _lane(w, _NZ + 1, l), _lane(w, _NZ + 2, l),
-                 _lane(w, _NZ + 3, l), _lane(w, _NZ + 4, l))
+        noise = unflatten(w, _NZ * LANES + l, LANES, _NOISE)
         m = measured(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l), period, pn, pc)
         xc = _lane_controller_state(w, _XC, l)
         u_r, u_l, d, info = controller_law((m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]), xc,
-                                           ref, _lane_controller(w, _CC, l, loop), pn)
+                                           ref, _lane_controller(w, _CC, l, kind), pn)
         w[_CNT * LANES + l] = m[8]
         w[(_CNT + 1) * LANES + l] = m[9]
         for j in range(N_CTRL_STATE):
@@ -354,13 +209,13 @@ def _lanes_check(w):
 
 
 @jit
-def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps, jumps,
+def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, phases, phase_steps, jumps,
                  pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every,
                  traces):
     """Runs ``lo .. lo + nl − 1`` (``nl <= LANES``) together; see :func:`_lanes_kernel`."""
     h = period / substeps
     n_phase = phase_steps.shape[1]
-    w = np.zeros(_W_ROWS * LANES)
+    w = np.zeros((_CC + cc_rows.shape[1]) * LANES)
     phase = np.zeros(LANES, dtype=np.int64)
     queue = np.zeros((LANES, delay + 1, 2))
     noisy = False
@@ -404,7 +259,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, pha
                 w[_U * LANES + l] = queue[l, slot_out, 0] if k >= delay else 0.0
                 w[(_U + 1) * LANES + l] = queue[l, slot_out, 1] if k >= delay else 0.0
         r = ref[k]
-        _lanes_sample(w, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, loop)
+        _lanes_sample(w, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, kind)
         if delay > 0:
             slot_in = k % (delay + 1)
             for l in range(LANES):
@@ -437,7 +292,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, loop, pha
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, loop, phases, phase_steps, jumps, pn_rows,
+def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, kind, phases, phase_steps, jumps, pn_rows,
                   cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every, traces):
     """Sampled mode, RK4, one velocity loop: groups of LANES runs in parallel over the cores.
     Each step of a group (measurement and controller, metrics, RK4 substeps) is one loop
@@ -445,8 +300,13 @@ def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, loop, phases, ph
     n = z0.shape[0]
     for g in numba.prange((n + LANES - 1) // LANES):
         _lanes_group(g * LANES, min(LANES, n - g * LANES), z0, ref, n_steps, substeps, period, actuator,
-                     loop, phases, phase_steps, jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay,
+                     kind, phases, phase_steps, jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay,
                      u_max, windows, out, ok, trace_every, traces)
+
+
+def _loop_class(consts):
+    from ..control.protocol import loop_of
+    return loop_of(consts)
 
 
 _SHARED_TIMING = ("duration_s", "control_period_s", "substeps", "mode", "integrator")
@@ -481,6 +341,9 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
         raise ValueError("`specs` is empty.")
     first = specs[0]
     for k, s in enumerate(specs):
+        if getattr(s, "backend", None) is not None:
+            raise ValueError(f"run {k}: a MuJoCo plant (plant.model = 'mujoco') runs only in the single-run "
+                             "engine (ddmr run), not in a batch or a sweep")
         if any(s.sim_kwargs[key] != first.sim_kwargs[key] for key in _SHARED_TIMING):
             raise ValueError(f"run {k}: the runs of a batch need the same {', '.join(_SHARED_TIMING)}.")
         if s.trajectory != first.trajectory or s.plant.is_dc != first.plant.is_dc:
@@ -498,7 +361,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     runs = [run_inputs(s.plant, s.nominal_plant, s.controller, s.disturbances, s.disturbances.payloads,
                        s.sim_kwargs["initial_state"], ref[0], period) for s in specs]
     n_phase = max(r.phases.shape[0] for r in runs)
-    phases = np.zeros((n, n_phase, 12))
+    phases = np.zeros((n, n_phase, _N_PC))
     phase_steps = np.full((n, n_phase), n_steps + 2, dtype=np.int64)     # padding: never reached
     jumps = np.ones((n, n_phase, 2))
     for i, r in enumerate(runs):
@@ -509,7 +372,11 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     windows = np.array([[m.late_after_s, m.capture_radius_m]
                         for m in (getattr(s, "metrics", None) or MetricSettings() for s in specs)], dtype=float)
     pn_rows = np.array([r.pn for r in runs], dtype=float)
-    cc_rows = np.array([r.cc for r in runs], dtype=float)
+    width = max(len(flatten(r.cc)) for r in runs)
+    cc_rows = np.zeros((n, width))                  # each row: its controller's constants, flattened
+    for i, r in enumerate(runs):
+        row = flatten(r.cc)
+        cc_rows[i, :len(row)] = row
     z0 = np.array([r.z0 for r in runs])
     noise_std = np.array([r.noise_std for r in runs])
     noise_seed = np.array([r.noise_seed for r in runs], dtype=np.int64)
@@ -521,25 +388,28 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     cpr, delay = int(d0.encoder_counts_per_rev or 0), min(int(d0.delay_samples), n_steps + 1)
     every = max(trace_every, 1)
     per_run = np.ones(n, dtype=np.bool_)
-    if kw["mode"] == "sampled" and kw["integrator"] == "rk4":
-        for loop in np.unique(cc_rows[:, 0]):         # one velocity loop per kernel call
-            idx = np.flatnonzero(cc_rows[:, 0] == loop)
-            if idx.size < MIN_LANE_RUNS:
-                continue                              # fewer runs than pay for a group's lanes
-            per_run[idx] = False
+    loops = [(type(r.cc.loop), r.cc.loop[0]) for r in runs]
+    for key in dict.fromkeys(loops):                # one velocity loop per kernel call
+        run_idx = np.array([i for i, c in enumerate(loops) if c == key])
+        k = kernels(_loop_class(runs[run_idx[0]].cc.loop), runs[run_idx[0]].cc)
+        kind = int(key[1])
+        per_run = np.ones(run_idx.size, dtype=np.bool_)
+        if kw["mode"] == "sampled" and kw["integrator"] == "rk4" and run_idx.size >= MIN_LANE_RUNS:
+            per_run[:] = False                      # (fewer runs than pay for a group's lanes: run by run)
+            idx = run_idx
             o, f, tr = out[idx], ok[idx], traces[idx]
-            _lanes_kernel(z0[idx], ref, n_steps, substeps, period, int(phases[0, 0, 0]), int(loop),
-                          phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx], noise_std[idx],
-                          noise_seed[idx], cpr, delay, u_max[idx], windows[idx], o, f, every, tr)
+            k["_lanes_kernel"](z0[idx], ref, n_steps, substeps, period, int(runs[idx[0]].pn.actuator), kind,
+                               phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx],
+                               noise_std[idx], noise_seed[idx], cpr, delay, u_max[idx], windows[idx], o, f, every, tr)
             out[idx], ok[idx], traces[idx] = o, f, tr
-    if per_run.any():
-        idx = np.flatnonzero(per_run)
-        o, f, tr = out[idx], ok[idx], traces[idx]
-        _batch_kernel(z0[idx], ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
-                      tab.a, tab.b, tab.c, phases[idx], phase_steps[idx], jumps[idx],
-                      pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay,
-                      first.plant.is_dc, u_max[idx], windows[idx], o, f, every, tr)
-        out[idx], ok[idx], traces[idx] = o, f, tr
+        if per_run.any():
+            idx = run_idx[per_run]
+            o, f, tr = out[idx], ok[idx], traces[idx]
+            k["_batch_kernel"](z0[idx], ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
+                               tab.a, tab.b, tab.c, phases[idx], phase_steps[idx], jumps[idx],
+                               pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay,
+                               first.plant.is_dc, u_max[idx], windows[idx], o, f, every, tr)
+            out[idx], ok[idx], traces[idx] = o, f, tr
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}
     result["ok"] = ok
     if trace_every:

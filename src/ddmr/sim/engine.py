@@ -20,24 +20,23 @@ import numpy as np
 
 from .. import __version__
 from .._jit import jit, jit_inline
+from .._layout import unflatten
 from ..control.backstepping import tracking_errors
-from ..control.tracking import (INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController,
-                                controller_eval, controller_init)
+from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController, controller_eval
 from ..model.motor import saturate
 from ..model.params import Payload
-from .._vecmath import SINCOS_MAX_ABS
-from ..model.plant import (COPPER, ENERGY, I_L, I_R, N_MEASURED, N_STATE, ODO, OMEGA, STATE_LABELS, THETA, V,
-                           X, Y, Plant, PlantConsts,
-                           drive_torques, plant_rhs)
+from ..model.plant import (COPPER, ENERGY, I_R, N_MEASURED, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, THETA,
+                           V, X, Y, Plant, PlantConsts, drive_torques, plant_rhs)
 from ..trajectory.base import REF_LABELS, Trajectory
 from .disturbances import Disturbances
 from .integrators import get_integrator, rk_combine, rk_update
+from .kernels import kernels
 from .result import SimResult, Status
 
 MODES = ("sampled", "continuous")
 MAX_SAMPLES = 10_000_000    # logged samples in one run: 25 signals x 8 bytes each, 2 GB
 _PROGRESS_SAMPLES = 100_000  # samples between two progress reports
-V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = 50.0, 500.0, 1000.0
+V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = STATE_BOUNDS[V], STATE_BOUNDS[OMEGA], STATE_BOUNDS[I_R]
 
 #: The kernel's log, one row per control sample. ``e_x, e_y, e_theta`` are the tracking
 #: errors of the TRUE pose; ``*_measured`` those the controller computed from what it
@@ -47,7 +46,8 @@ _LOG_LABELS = (("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u
                + ("e_x", "e_y", "e_theta", "electrical_energy", "copper_loss"))
 #: Column of each logged signal.
 COLUMN = {name: j for j, name in enumerate(_LOG_LABELS)}
-_C_INFO, _C_U, _C_E, _C_ENERGY = COLUMN[INFO_LABELS[0]], COLUMN["u_R"], COLUMN["e_x"], COLUMN["electrical_energy"]
+_C_REF, _C_STATE, _C_INFO, _C_U, _C_E, _C_ENERGY = (COLUMN["x_r"], COLUMN["x"], COLUMN[INFO_LABELS[0]], COLUMN["u_R"],
+                                                    COLUMN["e_x"], COLUMN["electrical_energy"])
 SIGNAL_UNITS = {
     "t": "s", "x_r": "m", "y_r": "m", "theta_r": "rad", "v_r": "m/s", "omega_r": "rad/s",
     "x": "m", "y": "m", "theta": "rad", "v": "m/s", "omega": "rad/s", "i_R": "A", "i_L": "A",
@@ -62,14 +62,15 @@ SIGNAL_UNITS = {
 
 @jit_inline
 def _diverged(s):
-    """Whether the kernel state ``s`` (array or 8-tuple) is non-finite or out of bounds.
-    Branch-free (``0 · x`` is 0 for every finite ``x``, NaN otherwise), so it vectorises."""
+    """Whether the kernel state ``s`` (array or N_STATE-tuple) is non-finite or beyond the
+    bounds of :data:`ddmr.model.plant.KERNEL_STATE`. Branch-free (``0 · x`` is 0 for every
+    finite ``x``, NaN otherwise), so it vectorises."""
     probe = 0.0
+    inside = True
     for j in range(N_STATE):
         probe += 0.0 * s[j]
-    return not (probe == 0.0 and abs(s[V]) <= V_MAX_M_S and abs(s[OMEGA]) <= OMEGA_MAX_RAD_S
-                and abs(s[I_R]) <= CURRENT_MAX_A and abs(s[I_L]) <= CURRENT_MAX_A
-                and abs(s[THETA]) <= SINCOS_MAX_ABS)
+        inside = inside & (abs(s[j]) <= STATE_BOUNDS[j])
+    return not (probe == 0.0 and inside)
 
 
 @jit_inline
@@ -109,10 +110,13 @@ def draw_noise(std, seed, out):
             out[k, j] = np.random.normal(0.0, 1.0) * std[j]
 
 
+_PC0 = Plant().consts()     # the type of the plant constants, for reading them from rows
+
+
 @jit_inline
 def _phase_consts(row):
-    return PlantConsts(int(row[0]), row[1], row[2], row[3], row[4], row[5], row[6], row[7],
-                       row[8], row[9], row[10], row[11])
+    """The :class:`PlantConsts` flattened into ``row`` (generated from its fields)."""
+    return unflatten(row, 0, 1, _PC0)
 
 
 @jit_inline
@@ -211,8 +215,8 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
             u[1] = 0.0
         row = log[k]
         row[0] = k * period
-        row[1:6] = r[:5]
-        row[6:13] = s[:7]
+        row[_C_REF:_C_REF + 5] = r[:5]
+        row[_C_STATE:_C_STATE + 7] = s[:7]
         row[_C_INFO:_C_INFO + N_INFO] = info
         row[_C_U] = saturate(u[0], pc.u_max)
         row[_C_U + 1] = saturate(u[1], pc.u_max)
@@ -235,7 +239,7 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
             row = log[k + 1]          # the state that broke the bounds, for the report
             row[:] = math.nan
             row[0] = (k + 1) * period
-            row[6:13] = z[:7]
+            row[_C_STATE:_C_STATE + 7] = z[:7]
             return -(k + 2)
     return k1 if k1 <= n_steps else n_steps + 1
 
@@ -249,7 +253,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
              duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 4,
              mode: str = "sampled", integrator: str = "rk4", payload: Payload | None = None,
              disturbances: Disturbances | None = None, initial_state=None,
-             nominal_plant: Plant | None = None, progress=None) -> SimResult:
+             nominal_plant: Plant | None = None, progress=None, backend=None) -> SimResult:
     """Simulate the closed loop.
 
     Parameters
@@ -286,6 +290,12 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     progress : callable, optional
         ``progress(samples_done, samples_total)``, called every 100,000 samples or so
         (the numbers are the same with or without it).
+    backend : MujocoSettings, optional
+        A plant stepped in Python instead of the compiled reduced model: anything with
+        ``make(plant)`` returning a stepper of the protocol of :mod:`ddmr.sim.stepped`, e.g.
+        :class:`ddmr.model.mujoco_plant.MujocoSettings` (wheels on ground contacts with
+        friction, the same DC motors); sampled mode only, single runs only; ``substeps`` and
+        ``integrator`` are then unused.
 
     Returns
     -------
@@ -327,6 +337,8 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     dist = Disturbances() if disturbances is None else disturbances
     if not isinstance(dist, Disturbances):
         raise TypeError(f"`disturbances` must be Disturbances, got {type(dist).__name__}.")
+    if backend is not None and mode != "sampled":
+        raise ValueError("a MuJoCo plant (`backend`) needs mode='sampled', got mode='continuous'.")
     if mode == "continuous" and dist.needs_sampled_mode:
         raise ValueError(f"`disturbances` {', '.join(dist.needs_sampled_mode)} need mode='sampled', "
                          "got mode='continuous'.")
@@ -358,9 +370,19 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     delay = min(int(dist.delay_samples), n_steps + 1)
     counts, queue = np.zeros(2), np.zeros((delay + 1, 2))
     segment = n_steps + 1 if progress is None else max(1, _PROGRESS_SAMPLES)
+    kern = kernels(type(controller.velocity), run.cc)
+    run_segment = kern["_run_segment"]
     k = 0
-    while True:
-        rows = _run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
+    if backend is not None:
+        from .stepped import run_stepped
+        stepper = backend.make(plant)
+        rows = run_stepped(stepper, run.plants, z, ref, n_steps, float(control_period_s), run.phase_steps,
+                           run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, log,
+                           kern["controller_eval"], _diverged, (_C_REF, _C_STATE, _C_INFO, _C_U, _C_E, _C_ENERGY))
+        stepper_meta = dict(model=type(stepper).__name__, slip_m=float(stepper.slip_m()))
+        k = None
+    while k is not None:
+        rows = run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
                             mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps,
                             run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
         if progress is not None:
@@ -381,7 +403,8 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                 payload=payloads[0] if payloads else None, payloads=payloads, disturbances=dist,
                 duration_s=n_steps * control_period_s, wall_time_s=wall,
                 ddmr_version=__version__, nominal_plant=nominal,
-                landing_steps=tuple(int(k) for k in run.phase_steps[1:]))
+                landing_steps=tuple(int(k) for k in run.phase_steps[1:]),
+                backend=None if backend is None else stepper_meta)
     return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
                      diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
 
@@ -402,7 +425,7 @@ class RunInputs(NamedTuple):
     """What the kernel needs of one run besides the shared reference and timing."""
 
     z0: np.ndarray            # (N_STATE + N_CTRL_STATE,) plant and controller state at t = 0
-    phases: np.ndarray        # (P, 12) plant constants of each payload phase
+    phases: np.ndarray        # (P, len(PlantConsts._fields)) plant constants of each payload phase
     phase_steps: np.ndarray   # (P,) control step at which each phase starts
     jumps: np.ndarray         # (P, 2) factors on v and ω as each phase starts (a landing from rest)
     plants: list              # the Plant of each phase
@@ -422,7 +445,8 @@ def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dis
         z0[: plant.n_state] = initial_state
     z0[V] *= jumps[0][0]           # a payload dropped at t = 0 onto a moving robot
     z0[OMEGA] *= jumps[0][1]
-    controller_init(z0[:N_STATE], ref0, cc, z0[N_STATE:])
+    # through the kernels: a user's loop must never reach a cached dispatcher (ddmr.sim.kernels)
+    kernels(type(controller.velocity), cc)["controller_init"](z0[:N_STATE], ref0, cc, z0[N_STATE:])
     noise = dist.noise
     return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
                      np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,

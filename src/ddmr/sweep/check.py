@@ -50,7 +50,7 @@ def load_checked(path: Path | str, *, chunk_size: int, data: dict | None = None,
     """
     path = Path(path)
     source = str(path)
-    sweep = parse_sweep(read_toml(path) if data is None else data, source=source)
+    sweep = parse_sweep(read_toml(path) if data is None else data, source=source, sweep_dir=path.parent)
     quick = budget.quick_problems(sweep)
     if quick:
         raise ScenarioError([f"{source}: {p}" for p in quick])

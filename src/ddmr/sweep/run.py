@@ -66,6 +66,9 @@ def resolve_base(base: dict, *, source: str = "base scenario", base_dir: Path | 
     :class:`ScenarioError` for an invalid base.
     """
     resolved = validate_data(base, source=source, base_dir=base_dir).model_dump(mode="json", exclude_none=True)
+    if resolved.get("plant", {}).get("model") == "mujoco":
+        raise ScenarioError([f"{source}: plant.model: a MuJoCo plant runs only in the single-run engine "
+                             "(ddmr run), not in a sweep: set plant.model = \"reduced\" in the base"])
     trajectory = resolved.get("trajectory", {})
     if trajectory.get("kind") == "waypoints" and "file" in trajectory:
         del trajectory["file"]

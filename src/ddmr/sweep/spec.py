@@ -126,15 +126,22 @@ class Sweep(_Dist):
         1000, description="random draws, at every grid point [-]")
     seed: Annotated[int, Strict(), Field(ge=0, le=2**32 - 1)] = Field(
         0, description="seed of every draw; with the key, it seeds each parameter's generator [-]")
-    controllers: list[Literal[CONTROLLERS]] = Field(
+    controllers: list[str] = Field(
         list(CONTROLLERS), min_length=1,
-        description="velocity loops each draw runs with (each at most once), on identical draws")
+        description=("velocity loops each draw runs with (each at most once), on identical draws: "
+                     "names of ddmr's loops (pid, smc, sta, computed_torque) or a user's FILE.py:CLASS "
+                     "(relative to the base scenario)"))
     parameters: dict[str, Distribution] = Field(
         {}, description="key path of the base scenario = distribution (a table with `dist`)")
 
     @field_validator("controllers")
     @classmethod
     def _once_each(cls, v):
+        from ..control.protocol import REGISTRY
+        unknown = [c for c in v if ":" not in c and c not in REGISTRY]
+        if unknown:
+            raise ValueError(f"unknown velocity loop(s) {', '.join(map(repr, unknown))}; expected "
+                             f"{', '.join(REGISTRY)} or FILE.py:CLASS")
         twice = sorted({c for c in v if v.count(c) > 1})
         if twice:
             raise ValueError(f"{', '.join(map(repr, twice))} listed more than once; each controller runs "
@@ -212,21 +219,28 @@ def describe_error(err: dict) -> str:
         if err["type"] == "extra_forbidden" else text
 
 
-def parse_sweep(data: Any, *, source: str) -> Sweep:
-    """Validate a parsed sweep document; ``ScenarioError`` has one ``SOURCE: ...`` line per problem."""
+def parse_sweep(data: Any, *, source: str, sweep_dir: Path | str | None = None) -> Sweep:
+    """Validate a parsed sweep document; ``ScenarioError`` has one ``SOURCE: ...`` line per
+    problem. With ``sweep_dir`` (the sweep file's folder), a user's ``FILE.py:CLASS`` in
+    ``controllers`` becomes absolute (it is relative to the base scenario)."""
     if not isinstance(data, dict):
         raise ScenarioError([f"{source}: a sweep file must be a table, got {type(data).__name__}"])
     try:
-        return Sweep.model_validate(data)
+        sweep = Sweep.model_validate(data)
     except ValidationError as exc:
         lines = [line for e in exc.errors() for line in describe_error(e).splitlines()]
         raise ScenarioError([f"{source}: {line}" for line in dict.fromkeys(lines)]) from None
+    if sweep_dir is not None:       # a user's FILE.py:CLASS is relative to the base scenario
+        from ..control.user import absolute_spec
+        base_dir = Path(sweep_dir) / Path(sweep.scenario).parent
+        sweep = sweep.model_copy(update={"controllers": [absolute_spec(c, base_dir) for c in sweep.controllers]})
+    return sweep
 
 
 def load_sweep(path: Path | str) -> tuple[Sweep, dict]:
     """Read and validate a sweep file; returns it and its base scenario document (as read)."""
     path = Path(path)
-    sweep = parse_sweep(read_toml(path), source=str(path))
+    sweep = parse_sweep(read_toml(path), source=str(path), sweep_dir=path.parent)
     base = read_toml(path.parent / sweep.scenario)
     return sweep, base
 

@@ -1,0 +1,51 @@
+"""Parameters declared once: a dataclass field with its unit, bounds, symbol and
+description, from which validation, the scenario sections and the docs are generated."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+
+def param(default: Any = dataclasses.MISSING, *, unit: str = "-", symbol: str = "", description: str,
+          gt: float | None = None, ge: float | None = None, le: float | None = None,
+          choices: tuple[str, ...] | None = None, log: bool = False, section: bool = True):
+    """A parameter (of a controller, a robot, a motor): a dataclass field with its declaration.
+
+    ``unit`` (SI, ``"-"`` if none), ``symbol`` (as in the docs), ``description``; bounds
+    ``gt``/``ge``/``le`` for numbers, ``choices`` for strings; ``log``: a tuner should search
+    it on a log scale; ``section``: appears in the scenario section (default)."""
+    meta = dict(unit=unit, symbol=symbol, description=description, gt=gt, ge=ge, le=le,
+                choices=choices, log=log, section=section)
+    return dataclasses.field(default=default, metadata={"ddmr": meta})
+
+
+def declarations(cls) -> dict[str, dict]:
+    """``{field: declaration}`` of a controller class's :func:`param` fields, in order."""
+    return {f.name: dict(f.metadata["ddmr"], default=f.default, type=f.type)
+            for f in dataclasses.fields(cls) if "ddmr" in f.metadata}
+
+
+def check_params(obj) -> None:
+    """``ValueError``/``TypeError`` naming the field and the value for each declared bound."""
+    for name, d in declarations(type(obj)).items():
+        value = getattr(obj, name)
+        if d["choices"] is not None:
+            if value not in d["choices"]:
+                raise ValueError(f"`{name}` must be one of {d['choices']}, got {value!r}.")
+            continue
+        if isinstance(value, bool) and type(d["default"]) is bool:
+            continue
+        if value is None and d["default"] is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError(f"`{name}` must be a number [{d['unit']}], got {value!r}.")
+        rules = [("finite", math.isfinite(value))]
+        for key, text, ok in (("gt", ">", lambda b: value > b), ("ge", ">=", lambda b: value >= b),
+                              ("le", "<=", lambda b: value <= b)):
+            if d[key] is not None:
+                rules.append((f"{text} {d[key]:g}", ok(d[key])))
+        if not all(ok for _, ok in rules):
+            raise ValueError(f"`{name}` must be {' and '.join(r for r, _ in rules)} [{d['unit']}], "
+                             f"got {value!r}.")

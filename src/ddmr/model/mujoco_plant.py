@@ -1,0 +1,517 @@
+"""A MuJoCo physics backend for the plant: the robot as a multibody on wheel-ground contacts.
+
+The reduced model (:mod:`ddmr.model.dynamics`, SPEC §1.2) eliminates the nonholonomic
+constraints: its wheels never slip, sideways or along their rolling direction.
+:class:`MujocoPlant` builds the same robot as a MuJoCo model (E. Todorov, T. Erez,
+Y. Tassa, "MuJoCo: A physics engine for model-based control", IROS 2012; soft contacts:
+E. Todorov, "Convex and analytically-invertible dynamics with contacts and constraints",
+ICRA 2014), in which the wheels are held only by Coulomb friction on the ground. With
+high friction and stiff contacts it reproduces the reduced model
+(``tests/model/test_mujoco_plant.py`` measures how closely); with low friction the
+wheels slip and spin.
+
+The model
+---------
+- The chassis: its frame at the axle midpoint C, at wheel-centre height; mass ``m_c``
+  (all of it, casters included), its centre of mass ``d`` ahead of C, yaw inertia ``I_c``
+  about it. Its roll and pitch inertias, which the planar model never sees, are ``I_c``
+  too.
+- Two wheels on hinges about the axle at ``±L`` (the right wheel on the robot's right,
+  ``y = −L``): mass ``m_w``, inertia ``I_m`` about both diameters and ``I_w`` about the
+  axle. The reflected rotor inertia ``N² J_m`` is the hinge's ``armature`` (so is any part
+  of ``I_w`` beyond ``2 I_m``, which a rigid wheel cannot have but the parameters allow).
+  A wheel's contact shape is a sphere of radius ``R``: one contact point under the hub,
+  with sliding friction only (``condim 3``), i.e. the reduced model's knife-edge wheel,
+  without the turning scrub of a wide tyre.
+- What keeps the chassis from tipping, :attr:`MujocoSettings.support`:
+
+  ``"level"`` (default): the chassis' roll and pitch are locked (its joints are slides
+  along x, y, z and a hinge about z): ideal casters that hold it level, carry none of
+  the weight and exert no force in the plane. The two wheels carry the whole weight,
+  ``m g / 2`` each.
+
+  ``"casters"``: a free joint, and two casters, frictionless spheres (``condim 1``) of
+  radius ``R/4``, one ahead of and one behind the axle at ``±max(L, R, 1.5 |d|)``, rigid
+  parts of the chassis (massless shapes: their mass is counted in ``m_c``). Their
+  contacts are :data:`CASTER_SOFTNESS` times softer than the wheels': four supports on
+  a line are statically indeterminate, and MuJoCo's contact stiffness, which scales
+  with each contact's effective mass, would give the heavy chassis' casters most of the
+  weight (the light wheels 1.1 of the default robot's 7.4 N). Softer, they carry about
+  what a three-point support would, the front caster ``m_c g d / a`` (2.8 N; the wheels
+  2.3 N each). Physical, so it departs from the reduced model: the wheels carry less
+  than ``m g / 2`` (more friction is needed), and the robot can tip. Traction ``F`` at
+  the ground pitches it nose-up by ``R F`` (about ``τ_R + τ_L``) against the weight's
+  ``m_c g d``: beyond it the front caster lifts and the chassis rocks back onto the rear
+  one (the default robot's motors give ``2 × 1.9 N m`` at stall against ``0.77 N m``).
+- The DC motors are integrated here, not by MuJoCo: over each MuJoCo step the wheel
+  speed is frozen and ``L_a di/dt = u − R_a i − K_b N φ̇`` is solved exactly; the step's
+  mean current gives the hinge torque ``η N K_t ī − b φ̇``, applied as a generalized
+  force (its reaction acts on the chassis), and the supplied and copper energies are
+  the exact integrals of the exponential current. With
+  :class:`~ddmr.model.plant.IdealTorque` the command is the hinge torque, clipped.
+- Gravity 9.81 m/s², flat ground, wheel-ground friction :attr:`MujocoSettings.friction`.
+
+Contacts are soft in MuJoCo: a spring-damper of time constant ``t_c`` drives each
+constraint, and a convex solve stands in for complementarity (Todorov 2014). So a wheel
+sinks (its rolling radius shrinks by about half the penetration), creeps under traction,
+drifts sideways at about ``v ω t_c / 2`` in a turn (MuJoCo's constraint accelerations
+leave out ``J̇ q̇``), and when it slides it is pushed off the ground by more than its load
+(the solver trades normal force for the friction it cannot have), the more so the
+shorter ``t_c``. The defaults of :class:`MujocoSettings` (``t_c`` = 2 steps, the
+stiffest MuJoCo integrates: 5e-9 m of sinking; impedance 0.99; an elliptic cone with
+``impratio`` 100) keep the rolling errors well under a millimetre over seconds; the
+tests give the numbers.
+
+Not modelled: rolling resistance, tyre deformation, suspension, the casters' swivel,
+inertia and friction, uneven ground, motor friction other than ``b``; with
+``support="level"``, the load transfer between the wheels in turns and under traction.
+
+The friction needed: the default (paper) robot is strong for its weight. A 1 V step of
+both armature voltages asks each wheel for about 1.4 N of traction against its
+``m g / 2 = 3.7 N`` of load, so steps over about 2.6 V slip with ``μ = 1`` and stall
+torque (``τ = 1.9 N m``, ``4.6 g``) needs ``μ ≥ 4.5``; the reduced model never slips.
+
+``mujoco`` (the PyPI package) is imported when a :class:`MujocoPlant` is built, so that
+this module imports without it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .dynamics import effective_wheel_inertia_kgm2
+from .params import RobotParams
+from .plant import COPPER, ENERGY, I_L, I_R, N_STATE, ODO, OMEGA, THETA, V, X, Y, Plant
+
+GRAVITY_M_S2 = 9.81
+CONES = ("elliptic", "pyramidal")
+SUPPORTS = ("level", "casters")
+#: The casters' contact time constant over the wheels' [-]: softer casters leave the weight on
+#: the wheels as a statically determinate 3-point support would (``support="casters"``).
+CASTER_SOFTNESS = 10.0
+_EPS_MASS = 1e-9      # [kg] stands in for a zero mass (MuJoCo's moving bodies need one)
+_EPS_INERTIA = 1e-12  # [kg m^2] likewise for a zero inertia
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _bad(name: str, value, rule: str) -> ValueError:
+    return ValueError(f"MujocoSettings.{name} must be {rule}, got {value!r}.")
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class MujocoSettings:
+    """How the MuJoCo model is built and stepped.
+
+    Attributes
+    ----------
+    friction : float
+        Wheel-ground sliding (Coulomb) friction coefficient [-], > 0.
+    timestep_s : float
+        MuJoCo's time step [s], > 0; :meth:`MujocoPlant.advance` takes whole numbers of it.
+    contact_timeconst_s : float or None
+        Time constant of the contacts' spring-damper (MuJoCo ``solref[0]``) [s], >= 2
+        ``timestep_s`` (MuJoCo would silently raise a smaller one to that); ``None``
+        (default): ``2 timestep_s``, the stiffest.
+    friction_timeconst_s : float or None
+        Time constant ``t_c`` of the wheels' friction constraints (MuJoCo
+        ``solreffriction[0]``) [s], >= 2 ``timestep_s``; ``None`` (default): the normal
+        one. Shorter holds a rolling wheel harder: C strays sideways by about
+        ``(t_c/2) ∫ |v ω| dt``. Longer lets a sliding wheel's normal force overshoot less
+        (with ``friction`` 0.05 and full-voltage steps the default robot hops by 2 mm at
+        2 steps, by 0.08 mm at 10).
+    contact_dampratio : float
+        Damping ratio of the contacts, normal and frictional (``solref[1]``) [-], > 0; 1 is
+        critical damping.
+    contact_impedance : float
+        Constraint impedance ``d`` [-] in (0, 1) (``solimp``, constant over penetration):
+        the closer to 1, the harder the contacts (less creep and penetration).
+    impratio : float
+        Ratio of the frictional to the normal constraints' impedance (MuJoCo
+        ``impratio``) [-], >= 1: larger makes the wheels creep less (elliptic cone only).
+    cone : str
+        Friction cone: ``"elliptic"`` (default; the exact Coulomb cone) or ``"pyramidal"``.
+    support : str
+        What keeps the chassis from tipping: ``"level"`` (default) or ``"casters"`` (see
+        the module docstring).
+    """
+
+    friction: float = 1.0
+    timestep_s: float = 1e-4
+    contact_timeconst_s: float | None = None
+    friction_timeconst_s: float | None = None
+    contact_dampratio: float = 1.0
+    contact_impedance: float = 0.99
+    impratio: float = 100.0
+    cone: str = "elliptic"
+    support: str = "level"
+
+    def __post_init__(self) -> None:
+        for name in ("friction", "timestep_s", "contact_dampratio"):
+            value = getattr(self, name)
+            if not (_number(value) and value > 0):
+                raise _bad(name, value, "a finite number > 0")
+        for name in ("contact_timeconst_s", "friction_timeconst_s"):
+            tc = getattr(self, name)
+            if tc is not None and not (_number(tc) and tc >= 2.0 * self.timestep_s * (1.0 - 1e-12)):
+                raise _bad(name, tc, f"None or a finite number >= 2 timestep_s = {2.0 * self.timestep_s!r} [s]")
+        if not (_number(self.contact_impedance) and 0.0 < self.contact_impedance < 1.0):
+            raise _bad("contact_impedance", self.contact_impedance, "a number in (0, 1)")
+        if not (_number(self.impratio) and self.impratio >= 1.0):
+            raise _bad("impratio", self.impratio, "a finite number >= 1")
+        if self.cone not in CONES:
+            raise _bad("cone", self.cone, f"one of {CONES}")
+        if self.support not in SUPPORTS:
+            raise _bad("support", self.support, f"one of {SUPPORTS}")
+
+    def make(self, plant: Plant) -> MujocoPlant:
+        """The stepped plant of ``plant`` (the Python-stepped plant protocol of
+        :mod:`ddmr.sim.stepped`)."""
+        return MujocoPlant(plant, self)
+
+    @property
+    def resolved_contact_timeconst_s(self) -> float:
+        """The contacts' (normal) time constant used [s]."""
+        return 2.0 * self.timestep_s if self.contact_timeconst_s is None else self.contact_timeconst_s
+
+    @property
+    def resolved_friction_timeconst_s(self) -> float:
+        """The wheels' friction time constant used [s]."""
+        tc = self.friction_timeconst_s
+        return self.resolved_contact_timeconst_s if tc is None else tc
+
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def _chassis_inertia(robot: RobotParams) -> tuple[float, float, float]:
+    i_c = max(robot.chassis_inertia_kgm2, _EPS_INERTIA)
+    return i_c, i_c, i_c
+
+
+def build_mjcf(plant: Plant, settings: MujocoSettings = MujocoSettings()) -> str:
+    """The MJCF XML of ``plant``'s robot (see the module docstring for what is where)."""
+    robot, s = plant.robot, settings
+    R, L, d = robot.wheel_radius_m, robot.half_track_m, robot.com_offset_m
+    i_m = max(robot.wheel_inertia_diameter_kgm2, _EPS_INERTIA)
+    i_w_body = min(robot.wheel_inertia_axle_kgm2, 2.0 * i_m)           # a rigid body's A + B >= C
+    armature = effective_wheel_inertia_kgm2(robot, plant.motor) - i_w_body   # N² J_m and any excess
+    tc, zeta, imp, mu = s.resolved_contact_timeconst_s, _f(s.contact_dampratio), _f(s.contact_impedance), _f(s.friction)
+
+    def soft(timeconst_s):   # a contact's spring-damper and (constant) impedance
+        return f'solref="{_f(timeconst_s)} {zeta}" solimp="{imp} {imp} 0.001 0.5 2"'
+    pairs = [f'<pair geom1="wheel_{j}" geom2="floor" condim="3" friction="{mu} {mu} 0 0 0" {soft(tc)} '
+             f'solreffriction="{_f(s.resolved_friction_timeconst_s)} {zeta}"/>' for j in "RL"]
+    if s.support == "level":
+        joints = "".join(f'<joint name="{n}" type="{t}" axis="{a}"/>' for n, t, a in (
+            ("slide_x", "slide", "1 0 0"), ("slide_y", "slide", "0 1 0"), ("slide_z", "slide", "0 0 1"),
+            ("yaw", "hinge", "0 0 1")))
+        casters = ""
+    else:
+        joints = '<freejoint name="root"/>'
+        r_c, a = 0.25 * R, max(L, R, 1.5 * abs(d))
+        casters = "".join(f'\n      <geom name="caster_{n}" type="sphere" size="{_f(r_c)}" '
+                          f'pos="{_f(x)} 0 {_f(r_c - R)}" contype="0" conaffinity="0"/>'
+                          for n, x in (("front", a), ("back", -a)))
+        pairs += [f'<pair geom1="caster_{n}" geom2="floor" condim="1" {soft(CASTER_SOFTNESS * tc)}/>'
+                  for n in ("front", "back")]
+    wheels = "".join(f"""
+      <body name="wheel_{j}" pos="0 {_f(y)} 0">
+        <joint name="hinge_{j}" type="hinge" axis="0 1 0" armature="{_f(armature)}"/>
+        <inertial pos="0 0 0" mass="{_f(max(robot.wheel_mass_kg, _EPS_MASS))}"
+                  diaginertia="{_f(i_m)} {_f(max(i_w_body, _EPS_INERTIA))} {_f(i_m)}"/>
+        <geom name="wheel_{j}" type="sphere" size="{_f(R)}" contype="0" conaffinity="0"/>
+      </body>""" for j, y in (("R", -L), ("L", L)))
+    i_c = " ".join(_f(x) for x in _chassis_inertia(robot))
+    return f"""<mujoco model="ddmr">
+  <option timestep="{_f(s.timestep_s)}" gravity="0 0 {-GRAVITY_M_S2}" integrator="Euler"
+          cone="{s.cone}" impratio="{_f(s.impratio)}"
+          solver="Newton" iterations="100" tolerance="1e-10"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 1" contype="0" conaffinity="0"/>
+    <body name="chassis" pos="0 0 {_f(R)}">
+      {joints}
+      <inertial pos="{_f(d)} 0 0" mass="{_f(robot.chassis_mass_kg)}" diaginertia="{i_c}"/>
+      <geom name="deck" type="box" size="{_f(0.5 * L)} {_f(0.6 * L)} {_f(0.2 * R)}"
+            contype="0" conaffinity="0" group="1"/>{casters}{wheels}
+    </body>
+  </worldbody>
+  <contact>
+    {chr(10).join('    ' + p for p in pairs).strip()}
+  </contact>
+</mujoco>
+"""
+
+
+class MujocoPlant:
+    """The robot of a ddmr :class:`~ddmr.model.plant.Plant` built as a MuJoCo model:
+    chassis, two hinged wheels, a support that keeps it from tipping (module docstring).
+
+    It reads and writes ddmr's 10-entry kernel state ``(x, y, θ, v, ω, i_R, i_L, odo,
+    energy, copper)`` (:mod:`ddmr.model.plant`), C's pose and velocities measured on the
+    MuJoCo bodies. Start with :meth:`reset`, then call :meth:`advance` once per hold
+    period of the command.
+    """
+
+    def __init__(self, plant: Plant, settings: MujocoSettings = MujocoSettings()):
+        import mujoco
+        if not isinstance(plant, Plant):
+            raise TypeError(f"`plant` must be a Plant, got {type(plant).__name__}.")
+        if not isinstance(settings, MujocoSettings):
+            raise TypeError(f"`settings` must be a MujocoSettings, got {type(settings).__name__}.")
+        self._mj, self._plant, self._settings, self._robot = mujoco, plant, settings, plant.robot
+        self._level = settings.support == "level"
+        self._xml = build_mjcf(plant, settings)
+        self._model = m = mujoco.MjModel.from_xml_string(self._xml)
+        self._data = mujoco.MjData(m)
+        self._chassis = m.body("chassis").id
+        self._dof_r, self._dof_l = (int(m.jnt_dofadr[m.joint(f"hinge_{j}").id]) for j in "RL")
+        self._qpos_r, self._qpos_l = (int(m.jnt_qposadr[m.joint(f"hinge_{j}").id]) for j in "RL")
+        self._c = c = plant.consts()
+        if plant.is_dc:
+            k = settings.timestep_s * c.R_a / c.L_a
+            self._decay = math.exp(-k)                         # the current's decay over a step
+            self._mean = -math.expm1(-k) / k                   # mean of e^{-t/T} over a step
+            self._mean2 = -math.expm1(-2.0 * k) / (2.0 * k)    # mean of e^{-2t/T}
+        # settle at rest once, to start every run at the resting height (and tilt)
+        self._rest = None
+        self.reset(np.zeros(N_STATE))
+        self.advance(np.zeros(N_STATE), 0.0, 0.0, 500 * settings.timestep_s)
+        q = self._data.qpos
+        if self._level:
+            self._rest = (float(q[2]) + plant.robot.wheel_radius_m, None)   # the slide moves from z = R
+        else:
+            yaw = self._yaw(q)
+            tilt = np.empty(4)
+            mujoco.mju_mulQuat(tilt, np.array([math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2)]), q[3:7])
+            self._rest = (float(q[2]), tilt)
+        self.reset(np.zeros(N_STATE))
+
+    # -- the model ----------------------------------------------------------------------
+
+    @property
+    def mjcf(self) -> str:
+        """The generated MJCF XML (as built: :meth:`set_robot` edits the compiled model)."""
+        return self._xml
+
+    @property
+    def model(self):
+        """The compiled ``mujoco.MjModel``."""
+        return self._model
+
+    @property
+    def data(self):
+        """The ``mujoco.MjData`` being stepped."""
+        return self._data
+
+    @property
+    def settings(self) -> MujocoSettings:
+        return self._settings
+
+    @property
+    def robot(self) -> RobotParams:
+        """The robot now (after any :meth:`set_robot`)."""
+        return self._robot
+
+    def set_robot(self, robot: RobotParams) -> None:
+        """A payload landed: take ``robot``'s chassis mass, centre-of-mass offset and chassis
+        inertia (e.g. from :meth:`RobotParams.with_payload`). The velocities are unchanged:
+        the payload moves with the robot as it lands (``Payload(landing="with_robot")``;
+        follow with :meth:`scale_velocities` for a landing from rest). The wheels and the
+        track cannot change (``ValueError`` naming the field); with ``support="casters"``
+        the casters stay where they were built.
+        """
+        if not isinstance(robot, RobotParams):
+            raise TypeError(f"`robot` must be a RobotParams, got {type(robot).__name__}.")
+        for name in ("wheel_mass_kg", "wheel_inertia_axle_kgm2", "wheel_inertia_diameter_kgm2",
+                     "wheel_radius_m", "half_track_m"):
+            if getattr(robot, name) != getattr(self._robot, name):
+                raise ValueError(f"set_robot changes only the chassis, but `{name}` differs: "
+                                 f"{getattr(robot, name)!r}, built with {getattr(self._robot, name)!r}.")
+        m, b = self._model, self._chassis
+        m.body_mass[b] = robot.chassis_mass_kg
+        m.body_ipos[b] = (robot.com_offset_m, 0.0, 0.0)
+        m.body_inertia[b] = _chassis_inertia(robot)
+        self._mj.mj_setConst(m, self._mj.MjData(m))     # the derived constants (on scratch data)
+        self._robot = robot
+
+    # -- the state ----------------------------------------------------------------------
+
+    @staticmethod
+    def _yaw(q) -> float:
+        """The heading [rad, in (−π, π]] of a free joint's quaternion ``q[3:7]``."""
+        qw, qx, qy, qz = q[3], q[4], q[5], q[6]
+        return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+    def _motion(self):
+        """``(x, y, yaw, v_x, v_y, ω)`` of C now: position [m], heading [rad] (unwrapped with
+        ``support="level"``, else in (−π, π]), world velocity [m/s], yaw rate [rad/s]."""
+        q, u = self._data.qpos, self._data.qvel
+        if self._level:
+            return q[0], q[1], q[3], u[0], u[1], u[3]
+        qw, qx, qy, qz = q[3], q[4], q[5], q[6]
+        # the world z component of the body-frame angular velocity
+        w = (2.0 * (qx * qz - qw * qy) * u[3] + 2.0 * (qy * qz + qw * qx) * u[4]
+             + (1.0 - 2.0 * (qx * qx + qy * qy)) * u[5])
+        return q[0], q[1], self._yaw(q), u[0], u[1], w
+
+    def reset(self, state) -> None:
+        """Put the robot in the kernel ``state`` (10 entries): C at ``(x, y)`` heading ``θ``,
+        moving at ``v`` and ``ω``, the wheels at the angles ``(odo ± L θ)/R`` spinning at
+        the no-slip speeds ``(v ± L ω)/R``, the currents ``i_R, i_L``; the odometer and the
+        energies carry on from ``state``, :meth:`slip_m` restarts at 0. The chassis sits on
+        its contacts at the height (and tilt) found at rest."""
+        s = np.asarray(state, dtype=float)
+        if s.shape != (N_STATE,) or not np.all(np.isfinite(s)):
+            raise ValueError(f"`state` must be {N_STATE} finite numbers, got {state!r}.")
+        mj, m, d = self._mj, self._model, self._data
+        R, L = self._c.R, self._c.L
+        theta, v, w = float(s[THETA]), float(s[V]), float(s[OMEGA])
+        z = R if self._rest is None else self._rest[0]
+        mj.mj_resetData(m, d)
+        if self._level:
+            d.qpos[0:4] = (s[X], s[Y], z, theta)
+            d.qvel[0:4] = (v * math.cos(theta), v * math.sin(theta), 0.0, w)
+        else:
+            d.qpos[0:3] = (s[X], s[Y], z)
+            d.qpos[3:7] = (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
+            if self._rest is not None:
+                mj.mju_mulQuat(d.qpos[3:7], d.qpos[3:7].copy(), self._rest[1])
+            d.qvel[0:6] = (v * math.cos(theta), v * math.sin(theta), 0.0, 0.0, 0.0, w)
+        if self._level:
+            d.qpos[2] -= R                           # the slide's displacement from the built height
+        d.qpos[self._qpos_r], d.qpos[self._qpos_l] = (s[ODO] + L * theta) / R, (s[ODO] - L * theta) / R
+        d.qvel[self._dof_r], d.qvel[self._dof_l] = (v + L * w) / R, (v - L * w) / R
+        dc = self._plant.is_dc
+        self._i = (float(s[I_R]), float(s[I_L])) if dc else (0.0, 0.0)
+        self._theta = theta
+        self._odo, self._energy, self._copper = float(s[ODO]), float(s[ENERGY]), float(s[COPPER])
+        self._slip = self._lateral = 0.0
+        mj.mj_forward(m, d)
+        self._bad = self._badqacc()
+
+    def _badqacc(self) -> int:
+        return int(self._data.warning[self._mj.mjtWarning.mjWARN_BADQACC].number)
+
+    def _n_steps(self, duration_s: float) -> int:
+        h = self._settings.timestep_s
+        if not (_number(duration_s) and duration_s >= 0):
+            raise ValueError(f"`duration_s` must be finite and >= 0 [s], got {duration_s!r}.")
+        n = round(duration_s / h)
+        if abs(n * h - duration_s) > 1e-9 * duration_s:
+            raise ValueError(f"`duration_s` = {duration_s!r} s is not a whole number of MuJoCo steps "
+                             f"(MujocoSettings.timestep_s = {h!r} s).")
+        return n
+
+    def advance(self, state, u_r: float, u_l: float, duration_s: float) -> None:
+        """Advance the physics by ``duration_s`` [s] (a whole number of MuJoCo steps; 0 just
+        reads the state) with the command ``(u_r, u_l)`` held: armature voltages [V]
+        (saturated at ``±U_max``) with DC motors, wheel torques [N m] (clipped at
+        ``±torque_limit_nm``) with ideal torque.
+
+        Writes the kernel state into ``state`` (float64, N_STATE entries, in place): ``x, y``
+        of C [m]; ``θ`` [rad], continuous over turns; ``v``, C's speed along the heading
+        [m/s]; ``ω``, the yaw rate [rad/s]; ``i_R, i_L`` [A]; ``odo = ∫ v dt`` [m]; the energy
+        drawn, ``∫ Σ u_j i_j dt``, and the copper loss, ``∫ Σ R_a i_j² dt`` [J]. Raises
+        ``FloatingPointError`` if MuJoCo's integration blew up.
+        """
+        n = self._n_steps(duration_s)
+        mj, m, d, c = self._mj, self._model, self._data, self._c
+        h = self._settings.timestep_s
+        qvel, qfrc = d.qvel, d.qfrc_applied
+        dr, dl, R, L = self._dof_r, self._dof_l, c.R, c.L
+        lim = c.u_max
+        ua_r, ua_l = min(max(float(u_r), -lim), lim), min(max(float(u_l), -lim), lim)
+        dc = self._plant.is_dc
+        if dc:
+            inv_ra, decay, mean, mean2 = 1.0 / c.R_a, self._decay, self._mean, self._mean2
+            k_tau, k_emf, b, R_a = c.k_tau, c.k_emf, c.b, c.R_a
+        else:
+            qfrc[dr], qfrc[dl] = ua_r, ua_l
+        i_r, i_l = self._i
+        theta, odo, energy, copper = self._theta, self._odo, self._energy, self._copper
+        slip, lateral = self._slip, self._lateral
+        motion = self._motion
+        for _ in range(n):
+            if dc:
+                w_r, w_l = qvel[dr], qvel[dl]
+                inf_r, inf_l = (ua_r - k_emf * w_r) * inv_ra, (ua_l - k_emf * w_l) * inv_ra
+                del_r, del_l = i_r - inf_r, i_l - inf_l
+                mean_r, mean_l = inf_r + del_r * mean, inf_l + del_l * mean
+                qfrc[dr], qfrc[dl] = k_tau * mean_r - b * w_r, k_tau * mean_l - b * w_l
+                energy += h * (ua_r * mean_r + ua_l * mean_l)
+                copper += h * R_a * (inf_r * inf_r + 2.0 * inf_r * del_r * mean + del_r * del_r * mean2
+                                     + inf_l * inf_l + 2.0 * inf_l * del_l * mean + del_l * del_l * mean2)
+                i_r, i_l = inf_r + del_r * decay, inf_l + del_l * decay
+            mj.mj_step(m, d)
+            _, _, yaw, vx, vy, w = motion()
+            theta += math.remainder(yaw - theta, math.tau)
+            cs, sn = math.cos(theta), math.sin(theta)
+            v = vx * cs + vy * sn
+            odo += h * v
+            slip += 0.5 * h * (abs(R * qvel[dr] - v - L * w) + abs(R * qvel[dl] - v + L * w))
+            lateral += h * abs(vy * cs - vx * sn)
+        if self._badqacc() != self._bad:
+            raise FloatingPointError("MuJoCo's integration diverged (mjWARN_BADQACC); its data was reset.")
+        x, y, _, vx, vy, w = motion()
+        self._i = (i_r, i_l)
+        self._theta, self._odo, self._energy, self._copper = theta, odo, energy, copper
+        self._slip, self._lateral = slip, lateral
+        state[X], state[Y], state[THETA] = x, y, theta
+        state[V], state[OMEGA] = vx * math.cos(theta) + vy * math.sin(theta), w
+        state[I_R], state[I_L], state[ODO], state[ENERGY], state[COPPER] = i_r, i_l, odo, energy, copper
+        if not np.all(np.isfinite(state[:N_STATE])):
+            raise FloatingPointError(f"the MuJoCo state is not finite: {list(state[:N_STATE])}")
+
+    def scale_velocities(self, f_v: float, f_w: float) -> None:
+        """Multiply the robot's planar motion: C's velocity by ``f_v``, the yaw rate by
+        ``f_w`` (for a payload landing from rest, ``f_v = M_v / M_v'``, ``f_w = M_ω / M_ω'``).
+        The wheels' spin changes with it, by ``((f_v − 1) v ± (f_w − 1) L ω)/R``, so that
+        rolling wheels keep rolling (and a slipping one keeps its slip speed)."""
+        if not (_number(f_v) and _number(f_w)):
+            raise ValueError(f"`f_v` and `f_w` must be finite numbers, got {f_v!r} and {f_w!r}.")
+        d, c = self._data, self._c
+        _, _, _, vx, vy, w = self._motion()
+        v = vx * math.cos(self._theta) + vy * math.sin(self._theta)
+        d.qvel[0:2] *= f_v
+        if self._level:
+            d.qvel[3] *= f_w
+        else:   # add (f_w − 1) ω about the world's z axis, written in the body frame
+            qw, qx, qy, qz = d.qpos[3:7]
+            d.qvel[3:6] += (f_w - 1.0) * w * np.array([2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx),
+                                                       1.0 - 2.0 * (qx * qx + qy * qy)])
+        d.qvel[self._dof_r] += ((f_v - 1.0) * v + (f_w - 1.0) * c.L * w) / c.R
+        d.qvel[self._dof_l] += ((f_v - 1.0) * v - (f_w - 1.0) * c.L * w) / c.R
+
+    # -- measurements -------------------------------------------------------------------
+
+    def wheel_angles(self) -> tuple[float, float]:
+        """The hinge angles ``(φ_R, φ_L)`` [rad], what encoders measure. Rolling without slip
+        they stay ``(odo ± L θ)/R``; a slipping wheel turns more or less than that."""
+        q = self._data.qpos
+        return float(q[self._qpos_r]), float(q[self._qpos_l])
+
+    def slip_m(self) -> float:
+        """The wheels' longitudinal slip since :meth:`reset` [m]: ``∫ ½ (|R φ̇_R − (v + L ω)|
+        + |R φ̇_L − (v − L ω)|) dt``, the mean distance the two rims slid along their
+        rolling direction (0 in the reduced model; it bounds ``∫ |R (φ̇_R + φ̇_L)/2 − v| dt``)."""
+        return self._slip
+
+    def lateral_slip_m(self) -> float:
+        """C's sideways slip since :meth:`reset` [m]: ``∫ |v_⊥| dt`` (0 in the reduced model)."""
+        return self._lateral
+
+    def kinetic_energy_j(self) -> float:
+        """MuJoCo's kinetic energy of the whole multibody now, ``½ q̇ᵀ M(q) q̇`` [J] (rotor
+        inertia included, as armature); the reduced model's is ``½ M_v v² + ½ M_ω ω²``."""
+        mj, m, d = self._mj, self._model, self._data
+        mj.mj_forward(m, d)
+        res = np.empty(m.nv)
+        mj.mj_mulM(m, d, res, d.qvel)
+        return 0.5 * float(d.qvel @ res)

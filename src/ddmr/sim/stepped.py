@@ -1,0 +1,121 @@
+"""The single-run loop for a plant stepped in Python (a backend numba cannot compile, e.g.
+:class:`ddmr.model.mujoco_plant.MujocoPlant`).
+
+A stepped plant has ``reset(state)`` (the N_STATE kernel state, :data:`ddmr.model.plant.
+KERNEL_STATE`), ``advance(state, u_R, u_L, duration_s)`` (the command held; writes the new
+kernel state in place), ``wheel_angles()`` (what encoders count, [rad]),
+``set_robot(robot)`` (a payload landed), ``scale_velocities(f_v, f_ω)`` (one landed from
+rest) and ``slip_m()`` (its no-slip violation so far, [m]).
+
+The same sample as :func:`ddmr.sim.engine._run_segment` in sampled mode (measurement,
+the compiled controller, the delay queue, the log row), with the plant advanced by the
+backend's ``advance(state, u_R, u_L, period)`` over each hold interval. Encoders count
+the backend's own wheel angles (which differ from the reduced model's when the wheels
+slip).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control.backstepping import tracking_errors
+from ..control.tracking import N_CTRL_STATE, N_INFO
+from ..model.motor import saturate
+from ..model.plant import COPPER, ENERGY, N_MEASURED, N_STATE, OMEGA, V, X, Y, THETA, drive_torques
+
+
+def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn, cc, noise, cpr, delay,
+                log, controller_eval, diverged, columns) -> int:
+    """Fill ``log`` as :func:`ddmr.sim.engine._run_kernel` does, the plant stepped by
+    ``backend``; returns the rows written (negative for a run that diverged)."""
+    c_ref, c_state, c_info, c_u, c_e, c_energy = columns
+    dxc, info, u = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2)
+    meas = np.empty(N_MEASURED)
+    queue = np.zeros((delay + 1, 2))
+    counts = [0.0, 0.0]
+    backend.reset(z[:N_STATE])
+    phase = 0
+    pc = plants[0].consts()
+    for k in range(n_steps + 1):
+        while phase + 1 < len(phase_steps) and k >= phase_steps[phase + 1]:
+            phase += 1
+            pc = plants[phase].consts()
+            backend.set_robot(plants[phase].robot)
+            if k == phase_steps[phase]:
+                backend.scale_velocities(float(jumps[phase, 0]), float(jumps[phase, 1]))
+                z[V] *= jumps[phase, 0]
+                z[OMEGA] *= jumps[phase, 1]
+        r = ref[k]
+        s = z[:N_STATE]
+        nz = noise[k]
+        meas[:] = s[:N_MEASURED]
+        meas[:3] += nz[:3]
+        meas[V] = s[V] + nz[3]
+        meas[OMEGA] = s[OMEGA] + nz[4]
+        if cpr > 0:
+            step = 2.0 * math.pi / cpr
+            phi_r, phi_l = backend.wheel_angles()
+            c_r, c_l = math.floor(phi_r / step), math.floor(phi_l / step)
+            if k > 0:
+                w_r = (c_r - counts[0]) * step / period
+                w_l = (c_l - counts[1]) * step / period
+                meas[V] = 0.5 * pn.R * (w_r + w_l) + nz[3]
+                meas[OMEGA] = 0.5 * pn.R * (w_r - w_l) / pn.L + nz[4]
+            counts = [c_r, c_l]
+        u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
+        queue[k % (delay + 1)] = (u_r, u_l)
+        u[:] = queue[(k - delay) % (delay + 1)] if k >= delay else 0.0
+        row = log[k]
+        row[0] = k * period
+        row[c_ref:c_ref + 5] = r[:5]
+        row[c_state:c_state + 7] = s[:7]
+        row[c_info:c_info + N_INFO] = info
+        row[c_u] = saturate(u[0], pc.u_max)
+        row[c_u + 1] = saturate(u[1], pc.u_max)
+        row[c_u + 2], row[c_u + 3] = drive_torques(s, u, pc)
+        row[c_e], row[c_e + 1], row[c_e + 2] = tracking_errors(s[X], s[Y], s[THETA], r)
+        row[c_energy] = s[ENERGY]
+        row[c_energy + 1] = s[COPPER]
+        if k == n_steps:
+            return k + 1
+        z[N_STATE:] += period * dxc
+        state = np.array(z[:N_STATE])
+        try:
+            backend.advance(state, float(u[0]), float(u[1]), period)
+        except FloatingPointError:
+            state[:] = math.nan
+        z[:N_STATE] = state
+        if diverged(z) or not math.isfinite(z[N_STATE]):
+            row = log[k + 1]
+            row[:] = math.nan
+            row[0] = (k + 1) * period
+            row[c_state:c_state + 7] = z[:7]
+            return -(k + 2)
+    return n_steps + 1
+
+
+def replay_stepped(stepper, plant, t_s, inputs, *, payload=None) -> np.ndarray:
+    """:func:`ddmr.sim.engine.replay` on a stepped plant: the state (n, plant.n_state) at
+    each input time, from rest at the origin; the payload lands at the first input time at
+    or after its time. ``ValueError`` for an interval that is not whole steps of the
+    stepper, ``FloatingPointError`` if the state diverges."""
+    t = np.asarray(t_s, dtype=float)
+    u = np.asarray(inputs, dtype=float)
+    state = np.zeros(N_STATE)
+    stepper.reset(state)
+    out = np.zeros((t.shape[0], N_STATE))
+    landed = payload is None
+    for k in range(t.shape[0] - 1):
+        if not landed and t[k] >= payload.time_s - 1e-12:
+            stepper.set_robot(plant.robot.with_payload(payload.mass_kg, payload.offset_m))
+            landed = True
+        try:
+            stepper.advance(state, float(u[k, 0]), float(u[k, 1]), float(t[k + 1] - t[k]))
+        except ValueError as exc:
+            raise ValueError(f"row {k + 1} (t = {t[k]:g} to {t[k + 1]:g} s): {exc}") from None
+        if not np.all(np.isfinite(state)):
+            raise FloatingPointError(f"the state diverged by t={t[k + 1]} s")
+        out[k + 1] = state
+    return out[:, : plant.n_state]

@@ -1,0 +1,176 @@
+"""Every metric of a run, defined once: running sums over the logged samples.
+
+The batch engine's lanes add each sample as the runs go (:mod:`ddmr.sim.batch`); a
+single run's log is reduced by the very same functions (:func:`series_metrics`, which
+:func:`ddmr.analysis.metrics.run_metrics` calls). The accumulator layout is generated
+(:func:`ddmr._layout.layout`). Integrals use the trapezoidal rule over the samples (one
+per control period); the errors are those of the TRUE pose.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .._jit import jit_inline
+from .._layout import layout
+from .._vecmath import fmax
+from .windows import MAX_LANDINGS
+
+METRIC_KEYS = ("e_x_iae", "e_x_ise", "e_x_itae", "e_x_rms", "e_x_max",
+               "e_y_iae", "e_y_ise", "e_y_itae", "e_y_rms", "e_y_max",
+               "e_theta_iae", "e_theta_ise", "e_theta_itae", "e_theta_rms", "e_theta_max",
+               "max_position_error_late_m", "capture_time_s",
+               "tau_R_peak_nm", "tau_R_rms_nm", "tau_L_peak_nm", "tau_L_rms_nm",
+               "electrical_energy_j", "supply_saturated_fraction",
+               "copper_loss_j", "command_limited_fraction", "control_total_variation_v_per_s") + tuple(
+    f"payload{p}_{k}" for p in range(1, MAX_LANDINGS + 1) for k in ("max_position_error_m", "recovery_time_s"))
+
+
+# Running sums of one run's metrics: ``acc[base + j * stride]`` for row j of these blocks.
+_ACC = layout(
+    ERR=15,             # per error (3): IAE, ISE, ITAE, Σe², max|e|
+    EPREV=3,            # the previous sample's errors
+    LATE=1,             # largest position error in the late window [m] (-1: none yet)
+    OUT=1,              # last sample outside the capture radius (-1: none)
+    TAU=4,              # peak |τ_R|, |τ_L|, then Σ τ_R², Σ τ_L²
+    SAT=1,              # samples at the supply limit
+    LIM=1,              # samples in the command limiter
+    TV=1,               # Σ |Δu_R| + |Δu_L|
+    UPREV=2,            # the previous sample's u_R, u_L
+    TPREV=1,            # the previous sample's time
+    WIN=2 * MAX_LANDINGS)   # per landing window: largest position error, last sample outside
+_A_ERR, _A_EPREV, _A_LATE, _A_OUT, _A_TAU, _A_SAT, _A_LIM, _A_TV, _A_UPREV, _A_TPREV, _A_WIN = (
+    _ACC[k] for k in ("ERR", "EPREV", "LATE", "OUT", "TAU", "SAT", "LIM", "TV", "UPREV", "TPREV", "WIN"))
+N_ACC = _ACC["_total"]
+
+
+@jit_inline
+def _metrics_reset(acc, base, stride):
+    for j in range(N_ACC):
+        acc[base + j * stride] = 0.0
+    acc[base + _A_LATE * stride] = -1.0
+    acc[base + _A_OUT * stride] = -1.0
+    for j in range(MAX_LANDINGS):
+        acc[base + (_A_WIN + 2 * j) * stride] = -1.0
+        acc[base + (_A_WIN + 2 * j + 1) * stride] = -1.0
+
+
+@jit_inline
+def _error_add(acc, base, stride, m, k, e, t, t_prev):
+    a = base + 5 * m * stride
+    ep = acc[base + (_A_EPREV + m) * stride]
+    acc[a + 3 * stride] += e * e
+    acc[a + 4 * stride] = fmax(acc[a + 4 * stride], abs(e))
+    if k > 0:
+        dt = t - t_prev
+        acc[a] += 0.5 * dt * (abs(e) + abs(ep))
+        acc[a + stride] += 0.5 * dt * (e * e + ep * ep)
+        acc[a + 2 * stride] += 0.5 * dt * (t * abs(e) + t_prev * abs(ep))
+    acc[base + (_A_EPREV + m) * stride] = e
+
+
+@jit_inline
+def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, tau_r, tau_l, u_max,
+                 limited, phase, late_after, capture):
+    """Add logged sample ``k`` (time ``t`` [s], payload phase ``phase``: 0 before the first
+    landing) to a run's running sums, the N_ACC values ``acc[base + j * stride]`` (rows
+    ``_A_*``). ``e_*`` are the true-pose errors, ``u_*`` the applied (saturated) inputs.
+    Branch-free where it matters, so that a loop over runs vectorises."""
+    t_prev = acc[base + _A_TPREV * stride]
+    _error_add(acc, base, stride, 0, k, e_x, t, t_prev)
+    _error_add(acc, base, stride, 1, k, e_y, t, t_prev)
+    _error_add(acc, base, stride, 2, k, e_th, t, t_prev)
+    late = acc[base + _A_LATE * stride]
+    acc[base + _A_LATE * stride] = pos_err if (t >= late_after - 1e-9 and pos_err > late) else late
+    outside = pos_err >= capture
+    last_out = acc[base + _A_OUT * stride]
+    acc[base + _A_OUT * stride] = float(k) if outside else last_out
+    acc[base + _A_TAU * stride] = fmax(acc[base + _A_TAU * stride], abs(tau_r))
+    acc[base + (_A_TAU + 1) * stride] = fmax(acc[base + (_A_TAU + 1) * stride], abs(tau_l))
+    acc[base + (_A_TAU + 2) * stride] += tau_r * tau_r
+    acc[base + (_A_TAU + 3) * stride] += tau_l * tau_l
+    acc[base + _A_SAT * stride] += 1.0 if fmax(abs(u_r), abs(u_l)) >= u_max * (1.0 - 1e-9) else 0.0
+    acc[base + _A_LIM * stride] += limited
+    if k > 0:
+        acc[base + _A_TV * stride] += (abs(u_r - acc[base + _A_UPREV * stride])
+                                       + abs(u_l - acc[base + (_A_UPREV + 1) * stride]))
+    acc[base + _A_UPREV * stride] = u_r
+    acc[base + (_A_UPREV + 1) * stride] = u_l
+    for j in range(MAX_LANDINGS):
+        here = phase == j + 1.0
+        a = base + (_A_WIN + 2 * j) * stride
+        top = acc[a]
+        acc[a] = pos_err if (here and pos_err > top) else top
+        last = acc[a + stride]
+        acc[a + stride] = float(k) if (here and outside) else last
+    acc[base + _A_TPREV * stride] = t
+
+
+@jit_inline
+def _metrics_finish(acc, base, stride, n, period, dc, energy, copper, landing, out):
+    """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none.
+    ``energy``, ``copper``: the run's final energy states [J]; ``landing``: the control
+    step of each payload phase (``landing[0] = 0``; unused entries > n)."""
+    for m in range(3):
+        for j in range(3):
+            out[5 * m + j] = acc[base + (5 * m + j) * stride]
+        out[5 * m + 3] = math.sqrt(acc[base + (5 * m + 3) * stride] / n)
+        out[5 * m + 4] = acc[base + (5 * m + 4) * stride]
+    late = acc[base + _A_LATE * stride]
+    out[15] = late if late >= 0.0 else math.nan
+    last_out = int(acc[base + _A_OUT * stride])
+    out[16] = math.nan if last_out == n - 1 else (last_out + 1) * period
+    out[17] = acc[base + _A_TAU * stride]
+    out[18] = math.sqrt(acc[base + (_A_TAU + 2) * stride] / n)
+    out[19] = acc[base + (_A_TAU + 1) * stride]
+    out[20] = math.sqrt(acc[base + (_A_TAU + 3) * stride] / n)
+    out[21] = energy if dc else math.nan
+    out[22] = acc[base + _A_SAT * stride] / n
+    out[23] = copper if dc else math.nan
+    out[24] = acc[base + _A_LIM * stride] / n
+    span = (n - 1) * period
+    out[25] = 0.5 * acc[base + _A_TV * stride] / span if span > 0.0 else math.nan
+    for j in range(MAX_LANDINGS):
+        out[26 + 2 * j] = math.nan
+        out[27 + 2 * j] = math.nan
+        if j + 1 < landing.shape[0] and landing[j + 1] < n:
+            first = landing[j + 1]
+            end = min(n, landing[j + 2]) if j + 2 < landing.shape[0] else n
+            out[26 + 2 * j] = acc[base + (_A_WIN + 2 * j) * stride]
+            last = int(acc[base + (_A_WIN + 2 * j + 1) * stride])
+            if last < first:
+                out[27 + 2 * j] = 0.0
+            elif last < end - 1:
+                out[27 + 2 * j] = (last + 1 - first) * period
+    for j in range(out.shape[0]):
+        if not math.isfinite(out[j]):
+            out[j] = math.nan
+
+
+@jit_inline
+def position_error(x_r, y_r, x, y):
+    """``|(x_r − x, y_r − y)|`` [m] (``sqrt``, not ``hypot``: it vectorises)."""
+    dx = x_r - x
+    dy = y_r - y
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def series_metrics(n, period, e_x, e_y, e_th, pe, u_r, u_l, tau_r, tau_l, limited, dc, energy, copper, u_max,
+                   late_after, capture, landing, out):
+    """:data:`METRIC_KEYS` of ``n`` logged samples (one per ``period`` [s]) into ``out``:
+    the true-pose errors, the position error, the applied (saturated) inputs, the wheel
+    torques, the command-limited flags; ``energy``, ``copper``: the final energy states
+    [J]; ``landing``: the control step of each payload phase (``landing[0] = 0``)."""
+    acc = np.empty(N_ACC)
+    _metrics_reset(acc, 0, 1)
+    phase = 0
+    for k in range(n):
+        while phase + 1 < landing.shape[0] and k >= landing[phase + 1]:
+            phase += 1
+        _metrics_add(acc, 0, 1, k, k * period, e_x[k], e_y[k], e_th[k], pe[k], u_r[k], u_l[k], tau_r[k],
+                     tau_l[k], u_max, limited[k], float(phase), late_after, capture)
+    _metrics_finish(acc, 0, 1, n, period, dc, energy, copper, landing, out)
