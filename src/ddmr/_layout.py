@@ -50,17 +50,7 @@ def flatten(nt) -> list[float]:
 def unflatten(buf, base, stride, template):
     """A value of ``template``'s (nested) tuple type from ``buf[base + j * stride]``, the
     inverse of :func:`flatten` (integer leaves are read back as ints). Compiled, the reader
-    is generated for the type: straight-line loads at constant offsets."""
-    return _unflatten_head(buf, base, stride, template, None)
-
-
-def unflatten_head(buf, base, stride, template, head):
-    """:func:`unflatten` with the first leaf given as ``head`` instead of read (e.g. a
-    kind that is the same for every lane, passed to the kernel as a scalar)."""
-    return _unflatten_head(buf, base, stride, template, head)
-
-
-def _unflatten_head(buf, base, stride, template, head):
+    is generated for the type: straight-line loads."""
     j = [0]
 
     def build(t):
@@ -69,19 +59,20 @@ def _unflatten_head(buf, base, stride, template, head):
             if isinstance(v, tuple):
                 items.append(build(v))
                 continue
-            x = head if (j[0] == 0 and head is not None) else buf[base + j[0] * stride]
+            x = buf[base + j[0] * stride]
             j[0] += 1
             items.append(int(x) if isinstance(v, int) else float(x))
         return type(t)(*items) if hasattr(t, "_fields") else tuple(items)
     return build(template)
 
 
-def _reader(template, with_head: bool):
+@overload(unflatten, inline="always")
+def _unflatten_impl(buf, base, stride, template):
     ns: dict[str, Any] = {}
     count = [0]
 
     def expr(t):
-        if isinstance(t, (numba.types.BaseTuple,)):
+        if isinstance(t, numba.types.BaseTuple):
             items = [expr(ti) for ti in t.types]
             if isinstance(t, (numba.types.NamedTuple, numba.types.NamedUniTuple)):
                 name = f"T{len(ns)}"
@@ -90,20 +81,36 @@ def _reader(template, with_head: bool):
             return "(" + "".join(f"{i}, " for i in items) + ")"
         j = count[0]
         count[0] += 1
-        e = "head" if (j == 0 and with_head) else f"buf[base + {j} * stride]"
+        e = f"buf[base + {j} * stride]"
         return f"int({e})" if isinstance(t, numba.types.Integer) else e
 
-    body = expr(template)
-    args = "buf, base, stride, template" + (", head" if with_head else "")
-    exec(f"def f({args}):\n    return {body}\n", ns)
+    exec(f"def f(buf, base, stride, template):\n    return {expr(template)}\n", ns)
     return ns["f"]
 
 
-@overload(unflatten, inline="always")
-def _unflatten_impl(buf, base, stride, template):
-    return _reader(template, False)
+def strided_reader(template, stride: int, *, head: bool = False, name: str = "read"):
+    """A compiled, inlined ``read(buf, base[, head])`` of ``template``'s (nested) tuple type
+    from ``buf[base + j * stride]``, as straight-line code at constant offsets: the form in
+    which a loop over the lanes of :mod:`ddmr.sim.batch` vectorises (numba's typed-IR inline
+    of :func:`unflatten` keeps LLVM from it). ``head``: the first leaf is an argument."""
+    ns: dict[str, Any] = {}
+    count = [0]
 
+    def expr(t):
+        if isinstance(t, tuple):
+            items = [expr(v) for v in t]
+            if hasattr(t, "_fields"):
+                key = f"T{len(ns)}"
+                ns[key] = type(t)
+                return f"{key}({', '.join(items)})"
+            return "(" + "".join(f"{i}, " for i in items) + ")"
+        j = count[0]
+        count[0] += 1
+        if j == 0 and head:
+            return "head"   # as given: int() of an integer here keeps LLVM from vectorising the lanes' loop
+        e = f"buf[base + {j * stride}]"
+        return f"int({e})" if isinstance(t, int) else e
 
-@overload(unflatten_head, inline="always")
-def _unflatten_head_impl(buf, base, stride, template, head):
-    return _reader(template, True)
+    body = expr(template)
+    exec(f"def {name}(buf, base{', head' if head else ''}):\n    return {body}\n", ns)
+    return numba.njit(inline="always", error_model="numpy")(ns[name])

@@ -27,7 +27,7 @@ import numba
 import numpy as np
 
 from .._jit import jit, jit_inline
-from .._layout import flatten, layout, unflatten, unflatten_head
+from .._layout import flatten, layout, strided_reader, unflatten
 from ..control.tracking import N_CTRL_STATE, TrackingController, controller_law
 from ..model.motor import saturate
 from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
@@ -125,27 +125,35 @@ def _lane(w, row, l):
     return w[row * LANES + l]
 
 
+# Readers of a lane's rows, generated from the templates (straight-line loads, which vectorise)
+_read_state = strided_reader(_STATE, LANES, name="read_state")
+_read_ctrl_state = strided_reader(_CTRL_STATE, LANES, name="read_ctrl_state")
+_read_noise = strided_reader(_NOISE, LANES, name="read_noise")
+_read_plant = strided_reader(_PC0, LANES, head=True, name="read_plant")
+_read_cc = strided_reader(_CC0, LANES, head=True, name="read_cc")
+
+
 @jit_inline
 def _lane_state(w, row, l):
-    return unflatten(w, row * LANES + l, LANES, _STATE)
+    return _read_state(w, row * LANES + l)
 
 
 @jit_inline
 def _lane_controller_state(w, row, l):
-    return unflatten(w, row * LANES + l, LANES, _CTRL_STATE)
+    return _read_ctrl_state(w, row * LANES + l)
 
 
 @jit_inline
 def _lane_plant(w, row, l, actuator):
     """The plant constants of lane ``l`` (its actuator kind, the same in every lane, given)."""
-    return unflatten_head(w, row * LANES + l, LANES, _PC0, actuator)
+    return _read_plant(w, row * LANES + l, actuator)
 
 
 @jit_inline
 def _lane_controller(w, row, l, kind):
     """The controller constants of lane ``l`` (its loop's kind, the same in every lane,
     given: a branch on it is then the same for all lanes)."""
-    return unflatten_head(w, row * LANES + l, LANES, _CC0, kind)
+    return _read_cc(w, row * LANES + l, kind)
 
 
 @jit_inline
@@ -164,7 +172,7 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind):
         s = _lane_state(w, _S, l)
         pn = _lane_plant(w, _PN, l, actuator)
         pc = _lane_plant(w, _PC, l, actuator)
-        noise = unflatten(w, _NZ * LANES + l, LANES, _NOISE)
+        noise = _read_noise(w, _NZ * LANES + l)
         m = measured(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l), period, pn, pc)
         xc = _lane_controller_state(w, _XC, l)
         u_r, u_l, d, info = controller_law((m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]), xc,

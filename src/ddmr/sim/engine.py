@@ -16,6 +16,7 @@ import math
 import time
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from .. import __version__
@@ -60,17 +61,21 @@ SIGNAL_UNITS = {
 }
 
 
-@jit_inline
-def _diverged(s):
-    """Whether the kernel state ``s`` (array or N_STATE-tuple) is non-finite or beyond the
-    bounds of :data:`ddmr.model.plant.KERNEL_STATE`. Branch-free (``0 · x`` is 0 for every
-    finite ``x``, NaN otherwise), so it vectorises."""
-    probe = 0.0
-    inside = True
-    for j in range(N_STATE):
-        probe += 0.0 * s[j]
-        inside = inside & (abs(s[j]) <= STATE_BOUNDS[j])
-    return not (probe == 0.0 and inside)
+def _divergence_test():
+    """``_diverged(s)``, generated from the bounds of :data:`ddmr.model.plant.KERNEL_STATE`:
+    whether the kernel state ``s`` (array or N_STATE-tuple) is non-finite or beyond them.
+    Branch-free (``0 · x`` is 0 for every finite ``x``, NaN otherwise) and on constant
+    indices, so that a loop over runs vectorises."""
+    finite = " + ".join(f"0.0 * s[{j}]" for j in range(N_STATE))
+    bounded = "".join(f" and abs(s[{j}]) <= {b!r}" for j, b in enumerate(STATE_BOUNDS) if math.isfinite(b))
+    ns: dict = {}
+    exec(f"def _diverged(s):\n    return not (({finite}) == 0.0{bounded})\n", ns)
+    fn = ns["_diverged"]
+    fn.__doc__ = _divergence_test.__doc__
+    return numba.njit(inline="always", error_model="numpy")(fn)
+
+
+_diverged = _divergence_test()
 
 
 @jit_inline
@@ -83,6 +88,16 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
     rk_update(s, h, b, stages, N_STATE)
 
 
+@jit
+def _controller_step(s, xc, ref, cc, pn, dxc, info):
+    """:func:`ddmr.control.tracking.controller_eval`, compiled once on its own for the
+    single-run loop, which calls it at each sample and at each stage of the continuous mode
+    (not inlined: the laws are compiled once, not once per place that evaluates them, which
+    took a third off the cold compile; the call costs nothing measurable next to a sample,
+    ``benchmarks/bench_core.py``). The batch engine's lanes inline it, to vectorise."""
+    return controller_eval(s, xc, ref, cc, pn, dxc, info)
+
+
 @jit_inline
 def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u):
     """One explicit RK step of plant + controller (continuous mode); updates ``z`` in place."""
@@ -90,7 +105,7 @@ def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc
     nz = N_STATE + N_CTRL_STATE
     for i in range(n_st):
         rk_combine(z, h, a[i], stages, i, nz, tmp)
-        u[0], u[1] = controller_eval(tmp[:N_STATE], tmp[N_STATE:], ref[ref_base + int(round(2.0 * c[i]))],
+        u[0], u[1] = _controller_step(tmp[:N_STATE], tmp[N_STATE:], ref[ref_base + int(round(2.0 * c[i]))],
                                      cc, pn, dxc, info)
         plant_rhs(tmp[:N_STATE], u, pc, stages[i, :N_STATE])
         stages[i, N_STATE:] = dxc
@@ -204,7 +219,7 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
         r = ref[ref_step * k]
         s = z[:N_STATE]
         _measure(s, k, noise[k], cpr, counts, period, pn, pc, meas)
-        u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
+        u_r, u_l = _controller_step(meas, z[N_STATE:], r, cc, pn, dxc, info)
         queue[k % (delay + 1), 0] = u_r
         queue[k % (delay + 1), 1] = u_l
         if k >= delay:

@@ -8,9 +8,9 @@ process that has not imported the user's file.
 
 from __future__ import annotations
 
-# every compiled function that reads the controller constants' type (``_CC0``) or calls one
-# that does, so that a user's copies call each other's copies
-_NAMES = {"engine": ("_run_segment", "_run_kernel"),
+# every compiled function that reads the controller constants' type (``_CC0``, ``_read_cc``)
+# or calls one that does, so that a user's copies call each other's copies
+_NAMES = {"engine": ("_controller_step", "_run_segment", "_run_kernel"),
           "batch": ("_lane_controller", "_lanes_sample", "_lanes_group", "_lanes_kernel", "_batch_kernel"),
           "tracking": ("controller_eval", "controller_init")}
 
@@ -29,9 +29,11 @@ def kernels(loop_cls, template) -> dict:
         return {n: getattr(mods[m], n) for m, names in _NAMES.items() for n in names}
     if loop_cls not in _USER:
         from .._jit import uncached
+        from .._layout import strided_reader
         mods = _modules()
+        reader = strided_reader(template, mods["batch"].LANES, head=True, name="read_cc")
         _USER[loop_cls] = uncached({n: getattr(mods[m], n) for m, names in _NAMES.items() for n in names},
-                                   overrides={"_CC0": template})
+                                   overrides={"_CC0": template, "_read_cc": reader})
     return _USER[loop_cls]
 
 

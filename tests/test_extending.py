@@ -1,0 +1,160 @@
+"""A user's own velocity loop, end to end, on exactly the shipped files of examples/extending/
+(docs/extending.md): the CLI run tracks, every engine gives the same numbers, the sweep runs,
+and the docs show the files as they are.
+
+A user's loop is compiled in each process (never cached): the first test to simulate pays
+the compilation of the single-run kernels, the batch test that of the batch engine's.
+"""
+
+import csv
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ddmr.analysis.metrics import run_metrics
+from ddmr.cli import main
+from ddmr.scenario import build, load_scenario
+from ddmr.sim.batch import METRIC_KEYS, MIN_LANE_RUNS, log_metrics, simulate_batch
+from ddmr.sim.engine import _LOG_LABELS
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "extending"
+LOOP_FILE = EXAMPLE / "damped_pi.py"
+SCENARIO = EXAMPLE / "scenario.toml"
+SWEEP = EXAMPLE / "sweep.toml"
+DOC = ROOT / "docs" / "extending.md"
+LOOP = "damped_pi.py:DampedPI"
+
+# metrics that are sums over the run: the batch engine adds them up as the run goes, in
+# numba, run_metrics with numpy afterwards; they agree to rounding (tests/sim/test_batch.py)
+_SUMS = re.compile(r".*_(iae|ise|itae|rms|rms_nm)$|^control_total_variation_v_per_s$")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _forget_the_loop_afterwards():
+    """The loop registers itself in this process; the tests after these see the registry,
+    the loaded files and the compiled kernels as they were."""
+    from ddmr.control import protocol, user
+    from ddmr.sim import kernels
+    saved = [(d, dict(d)) for d in (protocol.REGISTRY, protocol._BY_CONSTS, user._LOADED, kernels._USER)]
+    yield
+    for d, before in saved:
+        d.clear()
+        d.update(before)
+
+
+@pytest.fixture(scope="module")
+def single():
+    """The example's scenario through the single-run engine: (spec, result, run_metrics)."""
+    spec = build(load_scenario(SCENARIO))
+    result = spec.simulate()
+    return spec, result, run_metrics(result, spec.metrics)
+
+
+def _batch_reduction(spec, result):
+    """The batch engine's own metric reduction on the single-run engine's full log."""
+    log = np.column_stack([result[name] if name in result.signals else np.zeros_like(result.t_s)
+                           for name in _LOG_LABELS])
+    out = np.full(len(METRIC_KEYS), np.nan)
+    landing = np.array([0, *result.meta["landing_steps"]], dtype=np.int64)
+    log_metrics(log, log.shape[0], spec.sim_kwargs["control_period_s"], spec.plant.is_dc,
+                spec.plant.input_limit, spec.metrics.late_after_s, spec.metrics.capture_radius_m, landing, out)
+    return out
+
+
+def _assert_same_as_single(got: dict, spec, result, metrics, what: str):
+    """``got`` ({metric: value}) is the single run's: bit for bit against the batch's own
+    reduction of the single run's log, and against run_metrics (bit for bit except the sums,
+    which agree to rounding)."""
+    want = _batch_reduction(spec, result)
+    for j, key in enumerate(METRIC_KEYS):
+        value = got[key]
+        assert (math.isnan(value) and math.isnan(want[j])) or value == want[j], (what, key, value, want[j])
+        if metrics.get(key) is None:
+            assert math.isnan(value), (what, key, value)
+        elif _SUMS.match(key):
+            assert value == pytest.approx(metrics[key], rel=1e-9, abs=1e-15), (what, key)
+        else:
+            assert value == metrics[key], (what, key, value, metrics[key])
+
+
+def _fenced_blocks(text: str) -> list[str]:
+    return [m.group(2) for m in re.finditer(r"^```(\w*)\n(.*?)^```$", text, re.S | re.M)]
+
+
+def test_the_docs_show_the_shipped_files_verbatim():
+    blocks = _fenced_blocks(DOC.read_text(encoding="utf-8"))
+    for path in (LOOP_FILE, SCENARIO, SWEEP):
+        assert path.read_text(encoding="utf-8") in blocks, f"docs/extending.md does not show {path.name} verbatim"
+    text = DOC.read_text(encoding="utf-8")
+    assert "ddmr run examples/extending/scenario.toml --out" in text
+    assert "ddmr sweep examples/extending/sweep.toml --out" in text
+    assert "\n## Plants\n" in text
+
+
+def test_cli_run_tracks(tmp_path, capsys, single):
+    out = tmp_path / "run"
+    assert main(["run", str(SCENARIO), "--out", str(out)]) == 0, capsys.readouterr().err
+    metrics = json.loads((out / "metrics.json").read_text())
+    meta = json.loads((out / "metadata.json").read_text())
+    assert metrics["status"] == "ok" and meta["status"] == "ok"
+    assert meta["warnings"] == []
+    # the resolved scenario names the loop's file absolutely, so the results stand on their own
+    loop_file = (SCENARIO.parent / "damped_pi.py").resolve()
+    assert f'velocity_loop = "{loop_file}:DampedPI"' in (out / "scenario.toml").read_text()
+    assert metrics["max_position_error_late_m"] < 0.01          # capture radius: 2 cm
+    assert metrics["capture_time_s"] is not None and metrics["capture_time_s"] < 3.0
+    assert metrics["supply_saturated_fraction"] == 0.0
+    assert metrics["payload1_recovery_time_s"] == 0.0           # the 4 kg payload never pushes it out
+    # the CLI ran the single-run engine on the same scenario: the same numbers
+    _, _, want = single
+    assert {k: metrics[k] for k in want} == want
+
+
+def test_every_engine_gives_the_single_run_metrics(single):
+    spec, result, metrics = single
+    assert result.ok
+    other = build(load_scenario(SCENARIO, ["controller.damped_pi.bandwidth_v=10.0"]))
+    other_result = other.simulate()
+    other_metrics = run_metrics(other_result, other.metrics)
+    assert other_metrics["max_position_error_late_m"] != metrics["max_position_error_late_m"]
+    # SIMD lanes: at least MIN_LANE_RUNS runs of the loop, one with another gain
+    specs = [spec] * max(4, MIN_LANE_RUNS) + [other]
+    lanes = simulate_batch(specs)
+    assert lanes["ok"].all()
+    for i, s in enumerate(specs):
+        r, m = (result, metrics) if s is spec else (other_result, other_metrics)
+        _assert_same_as_single({k: lanes[k][i] for k in METRIC_KEYS}, s, r, m, f"lanes, run {i}")
+    # fewer runs than pay for a group of lanes: run by run through the single-run loop
+    alone = simulate_batch([spec])
+    assert alone["ok"].all()
+    _assert_same_as_single({k: alone[k][0] for k in METRIC_KEYS}, spec, result, metrics, "run by run")
+
+
+def test_cli_sweep_runs(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(SWEEP), "--out", str(out)]) == 0, capsys.readouterr().err
+    with open(out / "runs.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    keys = ("controller.damped_pi.bandwidth_v", "disturbances.payload[0].mass_kg")
+    assert len(rows) == 48
+    # the loop's file, made absolute against the base scenario (what the sweep ran)
+    ran = f"{LOOP_FILE.resolve()}:DampedPI"
+    assert {r["controller"] for r in rows} == {ran}
+    assert all(r["ok"] == "True" for r in rows)
+    assert sorted({float(r[keys[0]]) for r in rows}) == [5.0, 10.0, 20.0, 40.0]
+    assert all(0.0 <= float(r[keys[1]]) < 12.0 for r in rows)
+    summary = json.loads((out / "summary.json").read_text())[ran]
+    assert summary["runs"] == 48 and summary["diverged_fraction"] == 0.0 and summary["captured_fraction"] == 1.0
+    assert (out / "figures").is_dir() and any((out / "figures").iterdir())
+    # a run of the sweep is the single run of the same draws
+    row = rows[0]
+    spec = build(load_scenario(SCENARIO, [f"{k}={float(row[k])!r}" for k in keys]))
+    want = run_metrics(spec.simulate(), spec.metrics)
+    for key in ("max_position_error_late_m", "capture_time_s", "e_y_max", "tau_R_peak_nm",
+                "payload1_max_position_error_m"):
+        assert float(row[key]) == want[key], key
