@@ -9,7 +9,15 @@ from ddmr import Line, Payload, Plant, RobotParams, SineThenLine, make_controlle
 from ddmr.model.params import MotorParams
 from ddmr.sim.disturbances import CommandLimits, Disturbances, MeasurementNoise
 from ddmr.model.plant import N_MEASURED, N_STATE, ODO
-from ddmr.sim.engine import _measure
+from ddmr.sim.engine import measured
+
+
+def _measure(s, k, noise, cpr, counts, period, pn, pc, out):
+    """The measurement into ``out``, the counts into ``counts``, from :func:`measured`."""
+    m = measured(s, k, noise, cpr, counts[0], counts[1], period, pn, pc)
+    out[:] = m[:len(out)]
+    counts[:] = m[len(out):]
+
 
 CTRL = make_controller("pid", "tuned")
 

@@ -8,7 +8,14 @@ import pytest
 from ddmr.analysis.metrics import run_metrics
 from ddmr.model.plant import N_MEASURED, N_STATE, ODO, Plant, RobotParams
 from ddmr.scenario import build, validate_data
-from ddmr.sim.engine import _measure
+from ddmr.sim.engine import measured
+
+
+def _measure(s, k, noise, cpr, counts, period, pn, pc, out):
+    """The measurement into ``out``, the counts into ``counts``, from :func:`measured`."""
+    m = measured(s, k, noise, cpr, counts[0], counts[1], period, pn, pc)
+    out[:] = m[:len(out)]
+    counts[:] = m[len(out):]
 
 
 def _errors(r):

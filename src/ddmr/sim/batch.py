@@ -28,13 +28,13 @@ import numpy as np
 
 from .._jit import jit, jit_inline
 from .._layout import flatten, layout, strided_reader, unflatten
-from ..control.tracking import N_CTRL_STATE, TrackingController, controller_law
+from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.motor import saturate
 from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
                            plant_rk4_step, wheel_drive_torques)
 from ..control.backstepping import tracking_errors
-from .engine import (_LOG_LABELS, COLUMN, _diverged, _phase_consts, _run_kernel, draw_noise, measured,
-                     reference_grid, run_inputs)
+from .engine import (_LOG_LABELS, COLUMN, _diverged, _phase_consts, _run_kernel, draw_noise, reference_grid,
+                     run_inputs, sample_step)
 from .integrators import get_integrator
 from .kernels import kernels
 from .streaming import (METRIC_KEYS, N_ACC, _metrics_add, _metrics_finish, _metrics_reset,  # noqa: F401
@@ -173,12 +173,11 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind):
         pn = _lane_plant(w, _PN, l, actuator)
         pc = _lane_plant(w, _PC, l, actuator)
         noise = _read_noise(w, _NZ * LANES + l)
-        m = measured(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l), period, pn, pc)
         xc = _lane_controller_state(w, _XC, l)
-        u_r, u_l, d, info = controller_law((m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]), xc,
-                                           ref, _lane_controller(w, _CC, l, kind), pn)
-        w[_CNT * LANES + l] = m[8]
-        w[(_CNT + 1) * LANES + l] = m[9]
+        u_r, u_l, d, info, c_r, c_l = sample_step(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l),
+                                                  period, pn, pc, xc, ref, _lane_controller(w, _CC, l, kind))
+        w[_CNT * LANES + l] = c_r
+        w[(_CNT + 1) * LANES + l] = c_l
         for j in range(N_CTRL_STATE):
             w[(_XC + j) * LANES + l] = xc[j] + period * d[j]
         live = _lane(w, _LIVE, l)

@@ -23,10 +23,10 @@ from .. import __version__
 from .._jit import jit, jit_inline
 from .._layout import unflatten
 from ..control.backstepping import tracking_errors
-from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController, controller_eval
+from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController, controller_law
 from ..model.motor import saturate
 from ..model.params import Payload
-from ..model.plant import (COPPER, ENERGY, I_R, N_MEASURED, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, THETA,
+from ..model.plant import (COPPER, ENERGY, I_R, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, THETA,
                            V, X, Y, Plant, PlantConsts, drive_torques, plant_rhs)
 from ..trajectory.base import REF_LABELS, Trajectory
 from .disturbances import Disturbances
@@ -88,25 +88,17 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
     rk_update(s, h, b, stages, N_STATE)
 
 
-@jit
-def _controller_step(s, xc, ref, cc, pn, dxc, info):
-    """:func:`ddmr.control.tracking.controller_eval`, compiled once on its own for the
-    single-run loop, which calls it at each sample and at each stage of the continuous mode
-    (not inlined: the laws are compiled once, not once per place that evaluates them, which
-    took a third off the cold compile; the call costs nothing measurable next to a sample,
-    ``benchmarks/bench_core.py``). The batch engine's lanes inline it, to vectorise."""
-    return controller_eval(s, xc, ref, cc, pn, dxc, info)
-
-
 @jit_inline
-def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u):
-    """One explicit RK step of plant + controller (continuous mode); updates ``z`` in place."""
+def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u, no_noise, no_counts):
+    """One explicit RK step of plant + controller (continuous mode); updates ``z`` in place.
+    The controller sees the true state at every stage (:func:`_sample` without noise or
+    encoders: the one compiled controller of the single-run loop)."""
     n_st = b.shape[0]
     nz = N_STATE + N_CTRL_STATE
     for i in range(n_st):
         rk_combine(z, h, a[i], stages, i, nz, tmp)
-        u[0], u[1] = _controller_step(tmp[:N_STATE], tmp[N_STATE:], ref[ref_base + int(round(2.0 * c[i]))],
-                                     cc, pn, dxc, info)
+        u[0], u[1] = _sample(tmp[:N_STATE], 0, no_noise, 0, no_counts, h, pn, pc, tmp[N_STATE:],
+                             ref[ref_base + int(round(2.0 * c[i]))], cc, dxc, info)
         plant_rhs(tmp[:N_STATE], u, pc, stages[i, :N_STATE])
         stages[i, N_STATE:] = dxc
     rk_update(z, h, b, stages, nz)
@@ -159,13 +151,34 @@ def measured(s, k, noise, cpr, count_r, count_l, period, pn, pc):
 
 
 @jit_inline
-def _measure(s, k, noise, cpr, counts, period, pn, pc, out):
-    """:func:`measured` into ``out`` (N_MEASURED,); ``counts`` (2,) is updated."""
-    m = measured(s, k, noise, cpr, counts[0], counts[1], period, pn, pc)
-    for j in range(N_MEASURED):
-        out[j] = m[j]
-    counts[0] = m[8]
-    counts[1] = m[9]
+def sample_step(s, k, noise, cpr, count_r, count_l, period, pn, pc, xc, ref, cc):
+    """One control sample, the same in every engine: what the controller measures of the
+    kernel state ``s`` (:func:`measured`), then the cascade on it
+    (:func:`ddmr.control.tracking.controller_law`). Returns ``(u_R, u_L, ẋc, info, count_R,
+    count_L)``: the raw wheel commands, the rates of the controller state ``xc``, its
+    :data:`INFO_LABELS` and this sample's encoder counts. Scalars and tuples in and out,
+    so that the batch engine's loop over lanes vectorises it."""
+    m = measured(s, k, noise, cpr, count_r, count_l, period, pn, pc)
+    u_r, u_l, d, info = controller_law((m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]), xc, ref, cc, pn)
+    return u_r, u_l, d, info, m[8], m[9]
+
+
+@jit
+def _sample(s, k, noise, cpr, counts, period, pn, pc, xc, ref, cc, dxc, info):
+    """:func:`sample_step` for the single-run loop, compiled once on its own and called at
+    each sample and at each stage of the continuous mode (not inlined: the laws are compiled
+    once, not once per place that evaluates them, which took a third off the cold compile;
+    a call costs nothing measurable next to a sample, ``benchmarks/bench_core.py``). Writes
+    the rates into ``dxc``, the info into ``info``, the counts into ``counts`` (2,); returns
+    ``(u_R, u_L)``."""
+    u_r, u_l, d, inf, c_r, c_l = sample_step(s, k, noise, cpr, counts[0], counts[1], period, pn, pc, xc, ref, cc)
+    for j in range(N_CTRL_STATE):
+        dxc[j] = d[j]
+    for j in range(N_INFO):
+        info[j] = inf[j]
+    counts[0] = c_r
+    counts[1] = c_l
+    return u_r, u_l
 
 
 @jit
@@ -206,7 +219,8 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
     dxc = np.empty(N_CTRL_STATE)
     info = np.empty(N_INFO)
     u = np.empty(2)
-    meas = np.empty(N_MEASURED)
+    no_noise = np.zeros(5)
+    no_counts = np.zeros(2)
     phase = 0
     pc = _phase_consts(phases[0])
     for k in range(k0, min(k1, n_steps + 1)):
@@ -218,8 +232,7 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
                 z[OMEGA] *= jumps[phase, 1]
         r = ref[ref_step * k]
         s = z[:N_STATE]
-        _measure(s, k, noise[k], cpr, counts, period, pn, pc, meas)
-        u_r, u_l = _controller_step(meas, z[N_STATE:], r, cc, pn, dxc, info)
+        u_r, u_l = _sample(s, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
         queue[k % (delay + 1), 0] = u_r
         queue[k % (delay + 1), 1] = u_l
         if k >= delay:
@@ -244,7 +257,7 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
         if continuous:
             for j in range(substeps):
                 _closed_loop_step(z, ref, 2 * (k * substeps + j), pc, pn, cc, h, a, b, c,
-                                  stages, tmp, dxc, info, u)
+                                  stages, tmp, dxc, info, u, no_noise, no_counts)
         else:
             for m in range(N_CTRL_STATE):
                 z[N_STATE + m] += period * dxc[m]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 # every compiled function that reads the controller constants' type (``_CC0``, ``_read_cc``)
 # or calls one that does, so that a user's copies call each other's copies
-_NAMES = {"engine": ("_controller_step", "_run_segment", "_run_kernel"),
+_NAMES = {"engine": ("_sample", "_run_segment", "_run_kernel"),
           "batch": ("_lane_controller", "_lanes_sample", "_lanes_group", "_lanes_kernel", "_batch_kernel"),
           "tracking": ("controller_eval", "controller_init")}
 
