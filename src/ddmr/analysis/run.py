@@ -206,6 +206,8 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
                 substeps=scenario.simulation.substeps, substeps_used=int(result.meta["substeps"]),
                 actuator_parameters=provenance, assumptions=[provenance_note(provenance)],
                 warnings=run_warnings(scenario, metrics, diverged=not result.ok))
+    if result.meta.get("backend") is not None:         # a plant stepped in Python (MuJoCo): how far it slipped
+        meta["backend"] = dict(result.meta["backend"])
     tmp = Path(directory)
     (tmp / "scenario.toml").write_text(resolved_toml(scenario))
     files = ["scenario.toml"]
