@@ -31,10 +31,9 @@ import dataclasses
 import math
 
 from .._jit import jit_inline
-from ..model.kinematics import wheel_speeds
-from ..model.plant import ACTUATOR_DC, OMEGA, V
+from ..model.plant import OMEGA, V
 from .protocol import VelocityLoop, param, register
-from .sliding_mode import torque_level_model
+from .sliding_mode import torque_commands, torque_level_model
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
@@ -61,12 +60,7 @@ def _ct_law(k, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max):
     f_v, f_w, b_v, b_w = torque_level_model(s[V], s[OMEGA], pn)
     u1 = (vc_dot + k.rate_v * e_v + k.integral_v * xc[0] - f_v) / b_v
     u2 = (wc_dot + k.rate_w * e_w + k.integral_w * xc[1] - f_w) / b_w
-    u_r = 0.5 * (u1 + u2)
-    u_l = 0.5 * (u1 - u2)
-    if pn.actuator == ACTUATOR_DC:
-        w_r, w_l = wheel_speeds(s[V], s[OMEGA], pn.R, pn.L)
-        u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
-        u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
+    u_r, u_l = torque_commands(u1, u2, s, pn)
     return u_r, u_l, (e_v, e_w), math.nan, math.nan
 
 

@@ -151,6 +151,22 @@ def torque_level_model(v, w, pn):
 
 
 @jit_inline
+def torque_commands(u1, u2, s, pn):
+    """The wheel commands ``(u_R, u_L)`` that give the common-mode and differential wheel
+    torques ``u = (τ_R + τ_L, τ_R − τ_L)`` [N m] on the nominal model: the torques
+    themselves with ideal drives; with DC motors the armature voltages at steady current
+    through the nominal motor, ``u_j = R_a τ_j / k_τ + k_emf ω_j`` (``L_a`` neglected), at the
+    measured wheel speeds of ``s``."""
+    u_r = 0.5 * (u1 + u2)
+    u_l = 0.5 * (u1 - u2)
+    if pn.actuator == ACTUATOR_DC:
+        w_r, w_l = wheel_speeds(s[V], s[OMEGA], pn.R, pn.L)
+        u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
+        u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
+    return u_r, u_l
+
+
+@jit_inline
 def voltage_level_model(s, pn):
     """Nominal ``(v̇, ω̇, f_v, f_ω, b_v, b_ω)`` with ``v̈ = f_v + b_v u_1``, ``ω̈ = f_ω + b_ω u_2``,
     ``u = (u_R + u_L, u_R − u_L)`` [V], from the measured state with currents
@@ -198,13 +214,11 @@ def smc_law(s, e_v, e_w, vc_dot, wc_dot, xc, cc, pn):
         ueq2 = (cc.alpha_w * e_w + wc_dot - f_w) / b_w
     u1 = xc[0] + cc.gamma_v / b_v * _switch(s_v, cc.phi_v)
     u2 = xc[1] + cc.gamma_w / b_w * _switch(s_w, cc.phi_w)
-    u_r = 0.5 * (u1 + u2)
-    u_l = 0.5 * (u1 - u2)
-    if cc.voltage_level == 0.0 and pn.actuator == ACTUATOR_DC:
-        # torque commands -> armature voltages through the nominal motor (L_a neglected)
-        w_r, w_l = wheel_speeds(s[V], s[OMEGA], pn.R, pn.L)
-        u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
-        u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
+    if cc.voltage_level > 0.0:           # u is the voltages already
+        u_r = 0.5 * (u1 + u2)
+        u_l = 0.5 * (u1 - u2)
+    else:
+        u_r, u_l = torque_commands(u1, u2, s, pn)
     return u_r, u_l, (ueq1 - xc[0]) / cc.tau_f, (ueq2 - xc[1]) / cc.tau_f, e_v, e_w, d4, d5, s_v, s_w
 
 

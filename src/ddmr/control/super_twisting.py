@@ -34,10 +34,9 @@ import dataclasses
 import math
 
 from .._jit import jit_inline
-from ..model.kinematics import wheel_speeds
-from ..model.plant import ACTUATOR_DC, OMEGA, V
+from ..model.plant import OMEGA, V
 from .protocol import VelocityLoop, param, register
-from .sliding_mode import torque_level_model
+from .sliding_mode import torque_commands, torque_level_model
 
 
 def levant_gains(lipschitz: float) -> tuple[float, float]:
@@ -82,13 +81,7 @@ def _sta_law(k, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max):
     g_w = _sgn(e_w)
     u1 = (vc_dot - f_v + k.k1_v * math.sqrt(abs(e_v)) * g_v + xc[0]) / b_v
     u2 = (wc_dot - f_w + k.k1_w * math.sqrt(abs(e_w)) * g_w + xc[1]) / b_w
-    u_r = 0.5 * (u1 + u2)
-    u_l = 0.5 * (u1 - u2)
-    if pn.actuator == ACTUATOR_DC:
-        # torque commands -> armature voltages through the nominal motor (L_a neglected)
-        w_r, w_l = wheel_speeds(s[V], s[OMEGA], pn.R, pn.L)
-        u_r = pn.R_a * u_r / pn.k_tau + pn.k_emf * w_r
-        u_l = pn.R_a * u_l / pn.k_tau + pn.k_emf * w_l
+    u_r, u_l = torque_commands(u1, u2, s, pn)
     return u_r, u_l, (k.k2_v * g_v, k.k2_w * g_w), e_v, e_w
 
 
