@@ -127,27 +127,75 @@ def _phase_consts(row):
 
 
 @jit_inline
-def measured(s, k, noise, cpr, count_r, count_l, period, pn, pc):
+def measured_at(s, k, noise, cpr, phi_r, phi_l, count_r, count_l, period, pn):
     """What the controller sees at sample ``k`` of the kernel state ``s`` (array or tuple):
     the state plus the noise row ``noise`` (5 values), with encoder velocities when
-    ``cpr > 0`` (``count_r, count_l``: the previous sample's counts). The counts come from
-    the true wheel angles, with the REAL geometry ``pc`` (so a mismatch shows); they are
-    turned into ``v, ω`` with the geometry the controller believes, ``pn``. Returns the
-    N_MEASURED measured values and this sample's two counts."""
+    ``cpr > 0``: the counts of the true wheel angles ``phi_r, phi_l`` [rad] against the
+    previous sample's ``count_r, count_l``, turned into ``v, ω`` with the geometry the
+    controller believes, ``pn``. Returns the N_MEASURED measured values and this sample's
+    two counts."""
     m_v = s[V] + noise[3]
     m_w = s[OMEGA] + noise[4]
     c_r = count_r
     c_l = count_l
     if cpr > 0:
         step = 2.0 * math.pi / cpr
-        c_r = math.floor((s[ODO] + pc.L * s[THETA]) / pc.R / step)
-        c_l = math.floor((s[ODO] - pc.L * s[THETA]) / pc.R / step)
+        c_r = math.floor(phi_r / step)
+        c_l = math.floor(phi_l / step)
         if k > 0:
             w_r = (c_r - count_r) * step / period
             w_l = (c_l - count_l) * step / period
             m_v = 0.5 * pn.R * (w_r + w_l) + noise[3]
             m_w = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[4]
     return (s[0] + noise[0], s[1] + noise[1], s[2] + noise[2], m_v, m_w, s[5], s[6], s[7], c_r, c_l)
+
+
+@jit_inline
+def measured(s, k, noise, cpr, count_r, count_l, period, pn, pc):
+    """:func:`measured_at` of the reduced model, whose wheels turn by ``(odo ± L θ)/R``, with
+    the REAL geometry ``pc`` (so a mismatch shows in what the encoders count)."""
+    return measured_at(s, k, noise, cpr, (s[ODO] + pc.L * s[THETA]) / pc.R, (s[ODO] - pc.L * s[THETA]) / pc.R,
+                       count_r, count_l, period, pn)
+
+
+@jit_inline
+def delayed_command(queue, k, delay, u_r, u_l, u):
+    """Put sample ``k``'s command into the queue (``delay + 1``, 2) and write the command
+    applied now, the one of ``delay`` samples ago (0 before the first), into ``u`` (2,)."""
+    queue[k % (delay + 1), 0] = u_r
+    queue[k % (delay + 1), 1] = u_l
+    if k >= delay:
+        u[0] = queue[(k - delay) % (delay + 1), 0]
+        u[1] = queue[(k - delay) % (delay + 1), 1]
+    else:
+        u[0] = 0.0
+        u[1] = 0.0
+
+
+@jit_inline
+def log_sample(row, k, period, r, s, info, u, pc):
+    """Write sample ``k`` into its log ``row``: the time, the reference ``r``, the kernel state
+    ``s``, the controller's ``info``, the applied inputs ``u`` (saturated) and torques, the
+    errors of the true pose and the energies (:data:`COLUMN`)."""
+    row[0] = k * period
+    row[_C_REF:_C_REF + 5] = r[:5]
+    row[_C_STATE:_C_STATE + 7] = s[:7]
+    row[_C_INFO:_C_INFO + N_INFO] = info
+    row[_C_U] = saturate(u[0], pc.u_max)
+    row[_C_U + 1] = saturate(u[1], pc.u_max)
+    row[_C_U + 2], row[_C_U + 3] = drive_torques(s, u, pc)
+    row[_C_E], row[_C_E + 1], row[_C_E + 2] = tracking_errors(s[X], s[Y], s[THETA], r)
+    row[_C_ENERGY] = s[ENERGY]
+    row[_C_ENERGY + 1] = s[COPPER]
+
+
+@jit_inline
+def log_blowup(row, k, period, z):
+    """The log ``row`` of sample ``k`` of a run that diverged: the time and the state that
+    left the bounds (for the report), NaN elsewhere."""
+    row[:] = math.nan
+    row[0] = k * period
+    row[_C_STATE:_C_STATE + 7] = z[:7]
 
 
 @jit_inline
@@ -233,25 +281,8 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
         r = ref[ref_step * k]
         s = z[:N_STATE]
         u_r, u_l = _sample(s, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
-        queue[k % (delay + 1), 0] = u_r
-        queue[k % (delay + 1), 1] = u_l
-        if k >= delay:
-            u[0] = queue[(k - delay) % (delay + 1), 0]
-            u[1] = queue[(k - delay) % (delay + 1), 1]
-        else:
-            u[0] = 0.0
-            u[1] = 0.0
-        row = log[k]
-        row[0] = k * period
-        row[_C_REF:_C_REF + 5] = r[:5]
-        row[_C_STATE:_C_STATE + 7] = s[:7]
-        row[_C_INFO:_C_INFO + N_INFO] = info
-        row[_C_U] = saturate(u[0], pc.u_max)
-        row[_C_U + 1] = saturate(u[1], pc.u_max)
-        row[_C_U + 2], row[_C_U + 3] = drive_torques(s, u, pc)
-        row[_C_E], row[_C_E + 1], row[_C_E + 2] = tracking_errors(s[X], s[Y], s[THETA], r)
-        row[_C_ENERGY] = s[ENERGY]
-        row[_C_ENERGY + 1] = s[COPPER]
+        delayed_command(queue, k, delay, u_r, u_l, u)
+        log_sample(log[k], k, period, r, s, info, u, pc)
         if k == n_steps:
             return k + 1
         if continuous:
@@ -264,10 +295,7 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
             for _ in range(substeps):
                 plant_step(s, u, pc, h, a, b, stages, tmp)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
-            row = log[k + 1]          # the state that broke the bounds, for the report
-            row[:] = math.nan
-            row[0] = (k + 1) * period
-            row[_C_STATE:_C_STATE + 7] = z[:7]
+            log_blowup(log[k + 1], k + 1, period, z)
             return -(k + 2)
     return k1 if k1 <= n_steps else n_steps + 1
 
@@ -406,7 +434,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         stepper = backend.make(plant)
         rows = run_stepped(stepper, run.plants, z, ref, n_steps, float(control_period_s), run.phase_steps,
                            run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, log,
-                           kern["controller_eval"], _diverged, (_C_REF, _C_STATE, _C_INFO, _C_U, _C_E, _C_ENERGY))
+                           kern["controller_eval"])
         stepper_meta = dict(model=type(stepper).__name__, slip_m=float(stepper.slip_m()))
         k = None
     while k is not None:

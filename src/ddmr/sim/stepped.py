@@ -20,21 +20,19 @@ import math
 
 import numpy as np
 
-from ..control.backstepping import tracking_errors
 from ..control.tracking import N_CTRL_STATE, N_INFO
-from ..model.motor import saturate
-from ..model.plant import COPPER, ENERGY, N_MEASURED, N_STATE, OMEGA, V, X, Y, THETA, drive_torques
+from ..model.plant import N_MEASURED, N_STATE, OMEGA, V
+from .engine import _diverged, delayed_command, log_blowup, log_sample, measured_at
 
 
 def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn, cc, noise, cpr, delay,
-                log, controller_eval, diverged, columns) -> int:
-    """Fill ``log`` as :func:`ddmr.sim.engine._run_kernel` does, the plant stepped by
-    ``backend``; returns the rows written (negative for a run that diverged)."""
-    c_ref, c_state, c_info, c_u, c_e, c_energy = columns
+                log, controller_eval) -> int:
+    """Fill ``log`` as :func:`ddmr.sim.engine._run_kernel` does, with its sample's own
+    functions (measurement, delay queue, log row), the plant stepped by ``backend``;
+    returns the rows written (negative for a run that diverged)."""
     dxc, info, u = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2)
-    meas = np.empty(N_MEASURED)
     queue = np.zeros((delay + 1, 2))
-    counts = [0.0, 0.0]
+    count_r = count_l = 0.0
     backend.reset(z[:N_STATE])
     phase = 0
     pc = plants[0].consts()
@@ -49,35 +47,12 @@ def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn
                 z[OMEGA] *= jumps[phase, 1]
         r = ref[k]
         s = z[:N_STATE]
-        nz = noise[k]
-        meas[:] = s[:N_MEASURED]
-        meas[:3] += nz[:3]
-        meas[V] = s[V] + nz[3]
-        meas[OMEGA] = s[OMEGA] + nz[4]
-        if cpr > 0:
-            step = 2.0 * math.pi / cpr
-            phi_r, phi_l = backend.wheel_angles()
-            c_r, c_l = math.floor(phi_r / step), math.floor(phi_l / step)
-            if k > 0:
-                w_r = (c_r - counts[0]) * step / period
-                w_l = (c_l - counts[1]) * step / period
-                meas[V] = 0.5 * pn.R * (w_r + w_l) + nz[3]
-                meas[OMEGA] = 0.5 * pn.R * (w_r - w_l) / pn.L + nz[4]
-            counts = [c_r, c_l]
-        u_r, u_l = controller_eval(meas, z[N_STATE:], r, cc, pn, dxc, info)
-        queue[k % (delay + 1)] = (u_r, u_l)
-        u[:] = queue[(k - delay) % (delay + 1)] if k >= delay else 0.0
-        row = log[k]
-        row[0] = k * period
-        row[c_ref:c_ref + 5] = r[:5]
-        row[c_state:c_state + 7] = s[:7]
-        row[c_info:c_info + N_INFO] = info
-        row[c_u] = saturate(u[0], pc.u_max)
-        row[c_u + 1] = saturate(u[1], pc.u_max)
-        row[c_u + 2], row[c_u + 3] = drive_torques(s, u, pc)
-        row[c_e], row[c_e + 1], row[c_e + 2] = tracking_errors(s[X], s[Y], s[THETA], r)
-        row[c_energy] = s[ENERGY]
-        row[c_energy + 1] = s[COPPER]
+        phi_r, phi_l = backend.wheel_angles()      # the backend's own wheels (they may slip)
+        m = measured_at(s, k, noise[k], cpr, phi_r, phi_l, count_r, count_l, period, pn)
+        count_r, count_l = m[N_MEASURED], m[N_MEASURED + 1]
+        u_r, u_l = controller_eval(np.array(m[:N_MEASURED]), z[N_STATE:], r, cc, pn, dxc, info)
+        delayed_command(queue, k, delay, u_r, u_l, u)
+        log_sample(log[k], k, period, r, s, info, u, pc)
         if k == n_steps:
             return k + 1
         z[N_STATE:] += period * dxc
@@ -87,11 +62,8 @@ def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn
         except FloatingPointError:
             state[:] = math.nan
         z[:N_STATE] = state
-        if diverged(z) or not math.isfinite(z[N_STATE]):
-            row = log[k + 1]
-            row[:] = math.nan
-            row[0] = (k + 1) * period
-            row[c_state:c_state + 7] = z[:7]
+        if _diverged(z) or not math.isfinite(z[N_STATE]):
+            log_blowup(log[k + 1], k + 1, period, z)
             return -(k + 2)
     return n_steps + 1
 
