@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from typing import Any
 
 
@@ -22,8 +23,10 @@ def param(default: Any = dataclasses.MISSING, *, unit: str = "-", symbol: str = 
 
 
 def declarations(cls) -> dict[str, dict]:
-    """``{field: declaration}`` of a controller class's :func:`param` fields, in order."""
-    return {f.name: dict(f.metadata["ddmr"], default=f.default, type=f.type)
+    """``{field: declaration}`` of a class's :func:`param` fields, in order, each with its
+    ``default`` and its ``type`` (the resolved annotation)."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: dict(f.metadata["ddmr"], default=f.default, type=hints[f.name])
             for f in dataclasses.fields(cls) if "ddmr" in f.metadata}
 
 

@@ -95,7 +95,7 @@ class VelocityLoop:
 
 
 def _numeric(t) -> bool:
-    return t in (float, int, bool, "float", "int", "bool")
+    return t in (float, int, bool)
 
 
 def register(cls: type[VelocityLoop]) -> type[VelocityLoop]:

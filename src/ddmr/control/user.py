@@ -25,9 +25,7 @@ def resolve_loop(spec: str, base_dir: Path | None) -> type[VelocityLoop]:
     (``FILE`` relative to ``base_dir``), imported and registered. ``ValueError`` (one line,
     naming the file or the class) otherwise."""
     if ":" not in spec:
-        if spec in _LOADED:
-            return _LOADED[spec]
-        return get_loop(spec)
+        return get_loop(spec)           # a loaded user's loop is registered under its name too
     file, _, name = spec.rpartition(":")
     path = Path(file) if base_dir is None else base_dir / file
     key = f"{path.resolve()}:{name}"
@@ -60,5 +58,4 @@ def resolve_loop(spec: str, base_dir: Path | None) -> type[VelocityLoop]:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{spec!r}: {exc}") from None
     _LOADED[key] = cls
-    _LOADED[cls.name] = cls
     return cls

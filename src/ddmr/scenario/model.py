@@ -7,8 +7,10 @@ Units are in the key names (``_m``, ``_s``, ``_kg`` ...) or in the description.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+import types as pytypes
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
@@ -192,13 +194,9 @@ TRAJECTORY_KINDS = ("sine_then_line", "line", "circle", "figure_eight", "waypoin
 
 
 def _annotation(d: dict):
-    """The pydantic type of a controller parameter's declaration (:func:`ddmr.control.param`)."""
-    import dataclasses
-    import types as pytypes
+    """The pydantic type of a parameter's declaration (:func:`ddmr._params.param`)."""
 
     t = d["type"]
-    if isinstance(t, str):
-        t = eval(t, {"float": float, "int": int, "bool": bool, "str": str, "None": None})  # noqa: S307
     optional = isinstance(t, pytypes.UnionType) and type(None) in t.__args__
     if optional:
         t = next(a for a in t.__args__ if a is not type(None))
@@ -220,7 +218,7 @@ def _describe(d: dict) -> str:
     head = (f"{d['symbol']}, {d['description']}" if d["description"] else d["symbol"]) if d.get("symbol") \
         else d["description"]
     unit = d.get("unit")
-    if unit == "-" and d.get("type") in (float, "float") and not d.get("choices"):
+    if unit == "-" and d.get("type") is float and not d.get("choices"):
         return f"{head} [-]"
     return f"{head} [{unit}]" if unit not in (None, "-", "") else head
 
@@ -236,17 +234,12 @@ def section_model(cls, doc: str | None = None, name: str | None = None) -> type[
     fields = {}
     for key, d in decls.items():
         default = d["default"]
-        if default is dataclasses_missing():
+        if default is dataclasses.MISSING:
             fields[key] = (_annotation(d), Field(description=_describe(d)))
         else:
             fields[key] = (_annotation(d), Field(default, description=_describe(d)))
     doc = doc or getattr(cls, "summary", "") or (cls.__doc__ or "").strip().splitlines()[0]
     return create_model(name or f"{cls.__name__}Section", __base__=Section, __doc__=doc, **fields)
-
-
-def dataclasses_missing():
-    import dataclasses
-    return dataclasses.MISSING
 
 
 def _controller_model():
@@ -281,14 +274,6 @@ class _ControllerBase(Section):
         "\"FILE.py:CLASS\" (the file relative to the scenario file; its parameters in [controller.NAME], "
         "NAME its class's `name`; docs/extending.md)"))
     kinematic: Kinematic = Kinematic()
-
-    @model_validator(mode="before")
-    @classmethod
-    def _user_loop(cls, data, info: ValidationInfo):
-        if isinstance(data, dict) and isinstance(data.get("velocity_loop"), str):
-            from ..control.user import resolve_loop
-            resolve_loop(data["velocity_loop"], Path((info.context or {}).get("base_dir", ".")))
-        return data
 
     @field_validator("velocity_loop")
     @classmethod

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._jit import jit, jit_inline
 from .._layout import flatten, layout, strided_reader, unflatten
+from ..control.protocol import loop_of
 from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.motor import saturate
 from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
@@ -311,11 +312,6 @@ def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, kind, phases, ph
                      u_max, windows, out, ok, trace_every, traces)
 
 
-def _loop_class(consts):
-    from ..control.protocol import loop_of
-    return loop_of(consts)
-
-
 _SHARED_TIMING = ("duration_s", "control_period_s", "substeps", "mode", "integrator")
 
 
@@ -398,7 +394,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     loops = [(type(r.cc.loop), r.cc.loop[0]) for r in runs]
     for key in dict.fromkeys(loops):                # one velocity loop per kernel call
         run_idx = np.array([i for i, c in enumerate(loops) if c == key])
-        k = kernels(_loop_class(runs[run_idx[0]].cc.loop), runs[run_idx[0]].cc)
+        k = kernels(loop_of(runs[run_idx[0]].cc.loop), runs[run_idx[0]].cc)
         kind = int(key[1])
         per_run = np.ones(run_idx.size, dtype=np.bool_)
         if kw["mode"] == "sampled" and kw["integrator"] == "rk4" and run_idx.size >= MIN_LANE_RUNS:
