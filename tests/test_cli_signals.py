@@ -57,3 +57,31 @@ def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path, args):
     _, err = proc.communicate(timeout=120)
     assert err == b"", err.decode()
     assert proc.returncode == 141       # as a shell reports a process ended by SIGPIPE
+
+
+def test_an_interrupt_that_python_wrapped_is_still_an_interrupt(monkeypatch, capsys):
+    # a Ctrl-C inside a class body's __set_name__ (a dataclass field, while importing)
+    # reaches main as a RuntimeError caused by the KeyboardInterrupt (CI saw this at 0.4 s)
+    from types import SimpleNamespace
+
+    from ddmr import cli
+
+    def wrapped(_args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise RuntimeError("Error calling __set_name__ on 'Field' instance") from exc
+
+    def unrelated(_args):
+        raise RuntimeError("a bug")
+
+    for func, status in ((wrapped, 130), (unrelated, None)):
+        parser = SimpleNamespace(parse_args=lambda argv, f=func: SimpleNamespace(func=f))
+        monkeypatch.setattr(cli, "build_parser", lambda p=parser: p)
+        if status is None:
+            with pytest.raises(RuntimeError, match="a bug"):
+                cli.main([])
+            assert capsys.readouterr().err == ""
+        else:
+            assert cli.main([]) == status
+            assert capsys.readouterr().err == "ddmr: interrupted\n"

@@ -575,6 +575,24 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError:
         print("ddmr: error: out of memory; make the run, sweep or animation smaller", file=sys.stderr)
         return EXIT_DIVERGED
+    except Exception as exc:
+        # Python may wrap a Ctrl-C in another error on its way out (a KeyboardInterrupt in a
+        # class's __set_name__ becomes a RuntimeError): it is still an interrupt
+        if _interrupted(exc):
+            print("ddmr: interrupted", file=sys.stderr)
+            return 130
+        raise
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` was caused by a KeyboardInterrupt, however deep in its chain."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 if __name__ == "__main__":
