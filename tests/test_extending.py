@@ -2,8 +2,9 @@
 (docs/extending.md): the CLI run tracks, every engine gives the same numbers, the sweep runs,
 and the docs show the files as they are.
 
-A user's loop is compiled in each process (never cached): the first test to simulate pays
-the compilation of the single-run kernels, the batch test that of the batch engine's.
+A user's loop is compiled once per version of its file and cached (ddmr.sim.kernels): on a
+machine that has not run these files, the first test to simulate pays the compilation of
+the single-run kernels, the batch test that of the batch engine's.
 """
 
 import csv
@@ -158,3 +159,51 @@ def test_cli_sweep_runs(tmp_path, capsys):
     for key in ("max_position_error_late_m", "capture_time_s", "e_y_max", "tau_R_peak_nm",
                 "payload1_max_position_error_m"):
         assert float(row[key]) == want[key], key
+
+
+_CACHED_RUN = """
+import sys
+from ddmr.scenario import build, load_scenario
+from ddmr.sim.kernels import kernels
+spec = build(load_scenario(sys.argv[1]))
+assert spec.simulate().ok
+loop = type(spec.controller.velocity)
+hits = kernels(loop, spec.controller.consts(spec.plant))["_run_segment"].stats.cache_hits
+print(sum(hits.values()))
+"""
+
+
+def test_a_users_kernels_are_cached_per_version_of_their_file(tmp_path, monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    def run(script, *args):
+        done = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True,
+                              timeout=300, env={k: v for k, v in os.environ.items() if k != "DDMR_CACHE_DIR"})
+        assert done.returncode == 0, done.stderr
+        return done.stdout
+
+    # a new process loads the kernels that an earlier one compiled (these tests, or its first run)
+    if int(run(_CACHED_RUN, SCENARIO).split()[-1]) == 0:
+        assert int(run(_CACHED_RUN, SCENARIO).split()[-1]) == 1
+    # and a process that has not imported the user's file still reads ddmr's own cache (a
+    # kernel compiled for the user's type into it would make its index unreadable here)
+    assert run(_PAPER_RUN, ROOT / "src" / "ddmr" / "scenarios" / "paper_nominal_pid.toml").split()[-1] == "ok"
+    # an edit to the loop's file (or another ddmr) is a new version: a cache directory of its own
+    from ddmr.control.user import resolve_loop
+    from ddmr.sim.kernels import user_cache_dir
+    monkeypatch.setenv("DDMR_CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "loop.py").write_bytes(LOOP_FILE.read_bytes())
+    cls = resolve_loop("loop.py:DampedPI", tmp_path)
+    first = user_cache_dir(cls)
+    assert first == user_cache_dir(cls) and first.parent == tmp_path / "cache" / "kernels"
+    (tmp_path / "loop.py").write_text(LOOP_FILE.read_text() + "\n# edited\n")
+    assert user_cache_dir(cls) != first
+
+
+_PAPER_RUN = """
+import sys
+from ddmr.scenario import build, load_scenario
+print("ok" if build(load_scenario(sys.argv[1])).simulate().ok else "failed")
+"""

@@ -39,8 +39,8 @@ import numba
 from ddmr.control import VelocityLoop, param, register
 from ddmr.model.plant import ACTUATOR_DC, OMEGA, V
 
-# Compiled, inlined into ddmr's kernels. No cache=True: a user's loop is compiled afresh in
-# each process anyway (ddmr never caches kernels specialised on a user's loop).
+# Compiled, inlined into ddmr's kernels. No cache=True: it is the kernels that are cached,
+# by ddmr, once per version of this file (see "Compiled once per version of your file").
 jit_inline = numba.njit(inline="always", error_model="numpy")
 
 

@@ -10,6 +10,7 @@ about 3.5 times as much.
 Set ``NUMBA_DISABLE_JIT=1`` to run the very same functions as pure Python.
 """
 
+import contextlib
 import warnings
 
 import numba
@@ -24,21 +25,37 @@ jit = numba.njit(cache=True, error_model="numpy")
 jit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
-def uncached(dispatchers: dict, overrides: dict | None = None) -> dict:
-    """Copies of the compiled functions ``{name: dispatcher}``, compiled afresh in each
-    process and never cached, that call each other's copies wherever one calls another by
-    its ``name``, and see ``overrides`` ({global name: value}) for the globals of those
-    names they read. For kernels specialised on a user's controller: numba's cache looks only
-    at the kernel's own file, so a cached kernel would miss an edit to the user's law."""
+def copies(dispatchers: dict, overrides: dict | None = None, cache_dir=None) -> dict:
+    """Copies of the compiled functions ``{name: dispatcher}`` that call each other's copies
+    wherever one calls another by its ``name``, and see ``overrides`` ({global name: value})
+    for the globals of those names they read. For kernels specialised on a user's
+    controller.
+
+    numba's cache keys a function on its own source file, so the copies of a kernel cannot
+    share its cache: an edit to the user's law would be missed. With ``cache_dir`` (a
+    directory that stands for one version of the user's file and of ddmr's), each copy is
+    cached as if it were defined in ``cache_dir/<its module's file name>`` (a stub written
+    once), so a later process with the same files loads it instead of compiling; without,
+    the copies are compiled afresh in each process."""
     import types
+    from pathlib import Path
 
     spaces: dict[int, dict] = {}
     out = {}
     for name, d in dispatchers.items():
         f = d.py_func
+        code = f.__code__
+        options = {k: v for k, v in d.targetoptions.items() if k != "nopython"}
+        if cache_dir is not None and not code.co_filename.startswith("<"):   # not one made by exec
+            stub = Path(cache_dir) / Path(code.co_filename).name
+            with contextlib.suppress(FileExistsError), open(stub, "x") as fh:   # once: its stamp keys the cache
+                fh.write(f"# ddmr: stands for {code.co_filename} in the cache of a user's kernels\n")
+            code = code.replace(co_filename=str(stub))
+            options["cache"] = True
         space = spaces.setdefault(id(f.__globals__), dict(f.__globals__))
-        copy = types.FunctionType(f.__code__, space, f.__name__, f.__defaults__, f.__closure__)
-        out[name] = numba.njit(**{k: v for k, v in d.targetoptions.items() if k != "nopython"})(copy)
+        copy = types.FunctionType(code, space, f.__name__, f.__defaults__, f.__closure__)
+        copy.__qualname__ = f.__qualname__
+        out[name] = numba.njit(**options)(copy)
     for space in spaces.values():
         for name, value in {**out, **(overrides or {})}.items():
             if name in space:

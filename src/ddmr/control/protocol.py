@@ -28,8 +28,8 @@ A velocity loop makes the body velocities ``(v, ω)`` follow the kinematic law's
 
 The engines are specialised on the type of the constants (generated dispatch, inlined:
 ddmr's own loops share one compiled kernel, cached, that branches on which one runs; a
-loop from a user's file gets its own kernels, compiled in each process and never cached,
-so an edit to it is always seen: :mod:`ddmr.sim.kernels`). ``docs/extending.md`` shows a
+loop from a user's file gets its own copies of the kernels, cached apart under a hash of
+its file, so an edit to it is always seen: :mod:`ddmr.sim.kernels`). ``docs/extending.md`` shows a
 complete example.
 """
 
@@ -142,6 +142,15 @@ def get_loop(name: str) -> type[VelocityLoop]:
     except KeyError:
         raise ValueError(f"unknown velocity loop {name!r}; expected one of {tuple(REGISTRY)} "
                          "or FILE.py:CLASS") from None
+
+
+def loop_title(spec: str) -> str:
+    """The short name of ``velocity_loop = spec`` for labels: a registered loop's ``title``
+    (``"PID"``, ``"CT"``), a user's ``FILE.py:CLASS`` its class name."""
+    if ":" in spec:
+        return spec.rpartition(":")[2]
+    cls = REGISTRY.get(spec)
+    return (cls.title if cls is not None and cls.title else spec.upper())
 
 
 class BuiltinLoops(NamedTuple):

@@ -1,40 +1,96 @@
 """The compiled kernels for a velocity loop: numba's cached ones for the loops that ship with
-ddmr, fresh uncached copies for a user's (see :func:`ddmr._jit.uncached`).
+ddmr, copies specialised on a user's loop for theirs (see :func:`ddmr._jit.copies`).
 
 Every compiled function that takes a controller's constants must be called through here:
-a user's loop type in a cached function's index would make that index unreadable to every
-process that has not imported the user's file.
+a user's loop type in the index of ddmr's own cache would make that index unreadable to
+every process that has not imported the user's file.
+
+A user's copies are cached in ``DDMR_CACHE_DIR`` (default ``~/.cache/ddmr``, or under
+``XDG_CACHE_HOME``), in a directory named by a hash of the loop's file and of ddmr's own
+source: an edit to either compiles afresh, an unchanged pair loads in a fraction of a
+second. (A helper module that the loop's file imports is not part of the hash: after
+editing one, delete that directory.) Where no cache directory can be written, the copies
+are compiled in each process.
 """
 
 from __future__ import annotations
 
-# every compiled function that reads the controller constants' type (``_CC0``, ``_read_cc``)
-# or calls one that does, so that a user's copies call each other's copies
-_NAMES = {"engine": ("_sample", "_run_segment", "_run_kernel"),
-          "batch": ("_lane_controller", "_lanes_sample", "_lanes_group", "_lanes_kernel", "_batch_kernel"),
-          "tracking": ("controller_eval", "controller_init")}
+import hashlib
+import inspect
+import os
+from pathlib import Path
+
+# what the engines call from Python with a controller's constants
+_ROOTS = {"engine": ("_run_kernel", "_run_segment"), "batch": ("_batch_kernel", "_lanes_kernel"),
+          "tracking": ("controller_init", "controller_eval")}
 
 
-def _modules():
+def _specialised() -> dict:
+    """``{name: dispatcher}``: the roots and every compiled function of ddmr that they reach
+    (by the global names in their code), so that a user's copies call only each other. A
+    function left out would be compiled for the user's type as ddmr's own, and its index
+    in ddmr's cache would then break every process that has not imported the user's file
+    (an inlined function left out inlines the original's callees)."""
+    from numba.core.registry import CPUDispatcher
+
     from ..control import tracking
     from . import batch, engine
-    return {"engine": engine, "batch": batch, "tracking": tracking}
+    modules = {"engine": engine, "batch": batch, "tracking": tracking}
+    todo = [getattr(modules[m], n) for m, names in _ROOTS.items() for n in names]
+    found: dict = {}
+    while todo:
+        d = todo.pop()
+        name = d.py_func.__name__
+        if found.get(name, d) is not d:
+            raise RuntimeError(f"two compiled functions named {name!r}: ddmr.sim.kernels needs one")
+        if name in found:
+            continue
+        found[name] = d
+        space = d.py_func.__globals__
+        todo += [g for g in map(space.get, d.py_func.__code__.co_names)
+                 if isinstance(g, CPUDispatcher) and (g.py_func.__module__ or "ddmr.").startswith("ddmr.")]
+    return found
 
 
 def kernels(loop_cls, template) -> dict:
     """``{name: dispatcher}`` of the engine's and the batch engine's kernels for ``loop_cls``;
     ``template``: controller constants of one of its runs (their type is what counts)."""
     if getattr(loop_cls, "builtin", False):
-        mods = _modules()
-        return {n: getattr(mods[m], n) for m, names in _NAMES.items() for n in names}
+        return _specialised()
     if loop_cls not in _USER:
-        from .._jit import uncached
+        from .._jit import copies
         from .._layout import strided_reader
-        mods = _modules()
-        reader = strided_reader(template, mods["batch"].LANES, head=True, name="read_cc")
-        _USER[loop_cls] = uncached({n: getattr(mods[m], n) for m, names in _NAMES.items() for n in names},
-                                   overrides={"_CC0": template, "_read_cc": reader})
+        from .batch import LANES
+        reader = strided_reader(template, LANES, head=True, name="read_cc")
+        _USER[loop_cls] = copies(_specialised(), overrides={"_CC0": template, "_read_cc": reader},
+                                 cache_dir=user_cache_dir(loop_cls))
     return _USER[loop_cls]
+
+
+def user_cache_dir(loop_cls) -> Path | None:
+    """The cache directory of the kernels for a user's ``loop_cls`` (created), or None where
+    none can be written."""
+    import numba
+
+    root = os.environ.get("DDMR_CACHE_DIR") or Path(
+        os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ddmr"
+    digest = hashlib.sha256()
+    try:
+        digest.update(Path(inspect.getfile(loop_cls)).read_bytes())
+    except (OSError, TypeError):
+        return None                     # defined where its source cannot be read: not cached
+    digest.update(f"{loop_cls.__module__}.{loop_cls.__qualname__} numba {numba.__version__}".encode())
+    package = Path(__file__).resolve().parents[1]
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
+    where = Path(root) / "kernels" / f"{Path(inspect.getfile(loop_cls)).stem}-{digest.hexdigest()[:16]}"
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        probe = where / ".writable"
+        probe.touch()
+    except OSError:
+        return None
+    return where
 
 
 _USER: dict = {}
