@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 from ..control.backstepping import Backstepping
 from ..control.tracking import TrackingController
-from ..model.params import MotorParams, Payload, RobotParams
+from ..model.params import MotorParams, RobotParams
 from ..model.plant import DCMotors, IdealTorque, Plant
-from ..sim.disturbances import CommandLimits, Disturbances, MeasurementNoise
+from ..sim.disturbances import Disturbances
 from ..sim.windows import MetricSettings
 from ..trajectory import Circle, FigureEight, Line, SineThenLine
 from .checks import MAX_SUBSTEPS, auto_substeps_problem, step_modes, substeps_needed, substeps_problem
@@ -103,24 +102,7 @@ def build(s: Scenario) -> RunSpec:
         velocity=_velocity_loop(s.controller)))
     _guard(f"controller.{s.controller.loop_class.name}", lambda: controller.consts(nominal))
     trajectory = _guard("trajectory", lambda: _trajectory(s.trajectory))
-    d = s.disturbances
-    noise = None
-    if d.noise is not None:
-        n = d.noise.model_dump()
-        n["seed"] = s.simulation.seed if n["seed"] is None else n["seed"]
-        noise = MeasurementNoise(**n)
-    limits = None
-    if d.limits is not None:
-        lim = d.limits
-        inf = lambda v: math.inf if v is None else v  # noqa: E731
-        limits = CommandLimits(linear_x_max_velocity=inf(lim.linear.x.max_velocity),
-                               linear_x_max_acceleration=inf(lim.linear.x.max_acceleration),
-                               angular_z_max_velocity=inf(lim.angular.z.max_velocity),
-                               angular_z_max_acceleration=inf(lim.angular.z.max_acceleration),
-                               wheel_max_velocity=inf(lim.wheel.max_velocity))
-    dist = Disturbances(payloads=tuple(Payload(**p.model_dump()) for p in d.payload), noise=noise,
-                        encoder_counts_per_rev=None if d.encoder is None else d.encoder.counts_per_rev,
-                        delay_samples=d.control_delay_samples, limits=limits)
+    dist = s.disturbances.runtime(s.simulation.seed)
     sim = s.simulation
     n_state = real.n_state
     init = list(sim.initial_pose) + list(sim.initial_velocity) + [0.0] * (n_state - 5)

@@ -12,7 +12,7 @@ import functools
 import math
 import types as pytypes
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, ClassVar, Literal, Union
 
 from pydantic import (BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, ValidationInfo,
                       create_model, field_validator, model_validator)
@@ -417,6 +417,33 @@ class Disturbances(Section):
     control_delay_samples: Annotated[int, Strict(), Field(ge=0, le=100_000)] = Field(0, description="whole control samples of delay [-]")
     limits: Limits | None = None
 
+    #: the keys of this section named by :attr:`ddmr.sim.disturbances.Disturbances.needs_sampled_mode`
+    SAMPLED_ONLY_KEYS: ClassVar[dict[str, str]] = {"noise": "disturbances.noise", "encoder_counts_per_rev": "disturbances.encoder",
+                         "delay_samples": "disturbances.control_delay_samples",
+                         "limits (acceleration)": "disturbances.limits max_acceleration"}
+
+    def runtime(self, seed: int):
+        """The :class:`ddmr.sim.disturbances.Disturbances` this section describes; the noise
+        is seeded by ``seed`` (``simulation.seed``) unless it names its own."""
+        from ..model.params import Payload
+        from ..sim.disturbances import CommandLimits, Disturbances as Runtime, MeasurementNoise
+        noise = None
+        if self.noise is not None:
+            n = self.noise.model_dump()
+            noise = MeasurementNoise(**{**n, "seed": seed if n["seed"] is None else n["seed"]})
+        limits = None
+        if self.limits is not None:
+            lim = self.limits
+            inf = lambda v: math.inf if v is None else v  # noqa: E731
+            limits = CommandLimits(linear_x_max_velocity=inf(lim.linear.x.max_velocity),
+                                   linear_x_max_acceleration=inf(lim.linear.x.max_acceleration),
+                                   angular_z_max_velocity=inf(lim.angular.z.max_velocity),
+                                   angular_z_max_acceleration=inf(lim.angular.z.max_acceleration),
+                                   wheel_max_velocity=inf(lim.wheel.max_velocity))
+        return Runtime(payloads=tuple(Payload(**p.model_dump()) for p in self.payload), noise=noise,
+                       encoder_counts_per_rev=None if self.encoder is None else self.encoder.counts_per_rev,
+                       delay_samples=self.control_delay_samples, limits=limits)
+
 
 #: ``simulation.duration_s = "auto"`` runs this long past the trajectory's end [s]: three
 #: time constants ``1/k1`` of the along-track error with the default gains (k1 = 1.5 1/s).
@@ -548,16 +575,8 @@ class Scenario(Section):
     def _sampled_only(self):
         d, sampled = self.disturbances, self.simulation.mode == "sampled"
         if not sampled:
-            bad = []
-            if d.noise is not None and any((d.noise.x_m, d.noise.y_m, d.noise.theta_rad, d.noise.v_m_s, d.noise.omega_rad_s)):
-                bad.append("disturbances.noise")
-            if d.encoder is not None:
-                bad.append("disturbances.encoder")
-            if d.control_delay_samples:
-                bad.append("disturbances.control_delay_samples")
-            if d.limits is not None and (d.limits.linear.x.max_acceleration is not None
-                                         or d.limits.angular.z.max_acceleration is not None):
-                bad.append("disturbances.limits max_acceleration")
+            # the engine's own test (Disturbances.needs_sampled_mode), in the scenario's keys
+            bad = [d.SAMPLED_ONLY_KEYS[k] for k in d.runtime(self.simulation.seed).needs_sampled_mode]
             if bad:
                 raise ValueError(f"{', '.join(bad)}: only a sampled controller has these; "
                                  "set simulation.mode = 'sampled' (got 'continuous')")
