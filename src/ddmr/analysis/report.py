@@ -134,7 +134,8 @@ def _controller(s: dict) -> tuple[str, str]:
         own = [k for k in c if k not in ("velocity_loop", "kinematic") and not getattr(REGISTRY.get(k), "builtin", False)]
         gains, title = (c[own[0]] if own else {}), loop.rpartition(":")[2]
     else:
-        gains, title = c.get(loop, {}), loop.upper()
+        from ..control.protocol import loop_title
+        gains, title = c.get(loop, {}), loop_title(loop)
     text = _kv(gains)
     if loop == "pid" and gains.get("angular"):
         text += "; ω channel: " + _kv(gains["angular"])

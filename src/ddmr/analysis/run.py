@@ -217,7 +217,8 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     files.append("metrics.json")
     which = FIGURES if scenario.output.figures is True else (scenario.output.figures or [])
     if which and len(result.t_s) > 1:
-        title = ", ".join(filter(None, [scenario.name, f"KBBC + {result.meta['controller'].name.upper()}"]))
+        from ..control.protocol import loop_title
+        title = ", ".join(filter(None, [scenario.name, f"KBBC + {loop_title(result.meta['controller'].name)}"]))
         figs = run_figures(result, tmp / "figures", which, title=title, formats=formats,
                            note=f"ddmr {__version__}. {provenance_note(provenance, short=True)}",
                            progress=lambda done, total: tick("drawing the figures", done, total))

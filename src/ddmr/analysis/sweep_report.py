@@ -53,6 +53,7 @@ except ImportError:                       # Windows: no advisory locks
     fcntl = None
 
 from .. import __version__
+from ..control.protocol import loop_title
 from ..sim.batch import METRIC_KEYS
 from ..sweep.budget import ENVELOPE_RUNS, ENVELOPE_VALUES, SCATTER_RUNS
 from ..sweep.run import TRACE_PERIOD_S, build_runs, simulate_runs
@@ -720,7 +721,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         for loop, m in per_loop.items():
             x = m[key][np.isfinite(m[key])]
             if x.size:
-                ax.hist(x, bins=bins, alpha=0.6, label=f"KBBC + {loop.upper()} ({x.size} runs)")
+                ax.hist(x, bins=bins, alpha=0.6, label=f"KBBC + {loop_title(loop)} ({x.size} runs)")
         ax.set_xlabel(f"{key} [{METRIC_UNITS.get(key, '-')}]")
         ax.set_ylabel("runs")
         ax.set_title(f"Distribution of {key} over the sweep, per controller")
@@ -740,9 +741,9 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)       # a time with no run left
             p5, p50, p95 = (np.nanpercentile(tr, q, axis=0) for q in (5, 50, 95))
-        line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"KBBC + {loop.upper()}, median")
+        line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"KBBC + {loop_title(loop)}, median")
         ax.fill_between(t, np.maximum(p5, 1e-7), np.maximum(p95, 1e-7), color=line.get_color(), alpha=0.25,
-                        label=f"KBBC + {loop.upper()}, p5-p95")
+                        label=f"KBBC + {loop_title(loop)}, p5-p95")
     ax.axhline(0.05, color="0.3", ls="--", lw=0.8, label="capture radius 5 cm")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("position error [m]")
@@ -761,7 +762,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
         for ax, metric in zip(axes, ("max_position_error_late_m", "e_y_rms")):
             for loop, m in per_loop.items():
-                ax.plot(x, m[metric][pick], ".", ms=3, alpha=0.6, label=f"KBBC + {loop.upper()}")
+                ax.plot(x, m[metric][pick], ".", ms=3, alpha=0.6, label=f"KBBC + {loop_title(loop)}")
             ax.set_xlabel(key)
             ax.set_ylabel(f"{metric} [{METRIC_UNITS.get(metric, '-')}]")
             ax.grid(True, alpha=0.3)
