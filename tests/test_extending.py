@@ -167,8 +167,7 @@ from ddmr.scenario import build, load_scenario
 from ddmr.sim.kernels import kernels
 spec = build(load_scenario(sys.argv[1]))
 assert spec.simulate().ok
-loop = type(spec.controller.velocity)
-hits = kernels(loop, spec.controller.consts(spec.plant))["_run_segment"].stats.cache_hits
+hits = kernels(spec.controller.consts(spec.plant))["_run_segment"].stats.cache_hits
 print(sum(hits.values()))
 """
 

@@ -88,11 +88,14 @@ def _unflatten_impl(buf, base, stride, template):
     return ns["f"]
 
 
-def strided_reader(template, stride: int, *, head: bool = False, name: str = "read"):
+def strided_reader(template, stride: int, *, given: tuple[int, ...] = (), name: str = "read"):
     """A compiled, inlined ``read(buf, base[, head])`` of ``template``'s (nested) tuple type
     from ``buf[base + j * stride]``, as straight-line code at constant offsets: the form in
     which a loop over the lanes of :mod:`ddmr.sim.batch` vectorises (numba's typed-IR inline
-    of :func:`unflatten` keeps LLVM from it). ``head``: the first leaf is an argument."""
+    of :func:`unflatten` keeps LLVM from it). ``given``: the indices of the leaves (in
+    :func:`flatten` order) that are arguments instead, ``read(buf, base, g0, g1, ...)``: an
+    integer leaf (a part's kind) read as ``int(buf[...])`` keeps LLVM from vectorising the
+    lanes' loop, as given it does not."""
     ns: dict[str, Any] = {}
     count = [0]
 
@@ -106,11 +109,19 @@ def strided_reader(template, stride: int, *, head: bool = False, name: str = "re
             return "(" + "".join(f"{i}, " for i in items) + ")"
         j = count[0]
         count[0] += 1
-        if j == 0 and head:
-            return "head"   # as given: int() of an integer here keeps LLVM from vectorising the lanes' loop
+        if j in given:
+            return f"g{given.index(j)}"
         e = f"buf[base + {j * stride}]"
         return f"int({e})" if isinstance(t, int) else e
 
     body = expr(template)
-    exec(f"def {name}(buf, base{', head' if head else ''}):\n    return {body}\n", ns)
+    args = "".join(f", g{i}" for i in range(len(given)))
+    exec(f"def {name}(buf, base{args}):\n    return {body}\n", ns)
     return numba.njit(inline="always", error_model="numpy")(ns[name])
+
+
+def kind_leaves(cc) -> tuple[int, int]:
+    """The leaf indices (in :func:`flatten` order) of the velocity loop's and the tracking
+    law's kinds in the controller constants ``cc``: each part's first field, the loop's
+    first of all, the law's right after the loop's constants."""
+    return 0, len(flatten(cc.loop))

@@ -139,3 +139,30 @@ def test_simd_lanes_equal_single_runs_bit_for_bit(extra, actuator):
             trace = batch["position_error_trace"][i]
             n = len(spec.simulate().t_s) - 1          # the samples before the divergence
             assert np.isfinite(trace[: (n - 1) // 50 + 1]).all() and np.isnan(trace[(n - 1) // 50 + 1:]).all()
+
+
+def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_paths():
+    # issue 12: each combination in one batch, enough runs of each for the SIMD lanes (the
+    # kinds of both parts given to the lanes), and one run of each run by run
+    from ddmr.control import REGISTRY, TRACKING_REGISTRY
+    from ddmr.sim.batch import MIN_LANE_RUNS
+    combos = [(t, v) for t in TRACKING_REGISTRY for v in REGISTRY if REGISTRY[v].builtin]
+    assert len(combos) >= 12
+
+    def spec(t, v, j):
+        return _spec(controller={"tracking": t, "velocity_loop": v, "pid": {"kp": 20.0, "ki": 65.0, "kd": 0.05}},
+                     disturbances={"payload": [{"mass_kg": 0.25 * j, "time_s": 1.0}]},
+                     simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]})
+
+    lanes = [spec(t, v, j) for t, v in combos for j in range(MIN_LANE_RUNS)]
+    alone = [spec(t, v, 1) for t, v in combos]
+    for specs, many in ((lanes, MIN_LANE_RUNS), (alone, 1)):
+        batch = simulate_batch(specs)
+        for i, s in enumerate(specs):
+            ok, want = _single_metrics(s)
+            assert ok and batch["ok"][i], combos[i // many]
+            got = np.array([batch[key][i] for key in METRIC_KEYS])
+            assert np.array_equal(got, want, equal_nan=True), combos[i // many]
+    # and the laws do differ: the same draw under each law gives other numbers
+    first = {t: simulate_batch([spec(t, "smc", 1)])["e_y_iae"][0] for t in TRACKING_REGISTRY}
+    assert len(set(first.values())) == len(first)

@@ -126,20 +126,23 @@ def _symbols(d: dict, table: dict) -> str:
                      else f"{k} {_g(v)}" for k, v in d.items())
 
 
-def _controller(s: dict) -> tuple[str, str]:
+def _controller(s: dict) -> tuple[str, str, str]:
+    """(``"TRACKING + LOOP"``, the tracking law's gains, the velocity loop's gains)."""
+    from ..control.protocol import REGISTRY, TRACKING_REGISTRY, loop_title
     c = s.get("controller", {})
     loop = c.get("velocity_loop", "pid")
+    law = TRACKING_REGISTRY.get(c.get("tracking", "kbbc"))
+    law_key = law.section_key() if law is not None else "kinematic"
     if ":" in loop:                 # a user's FILE.py:CLASS: its section is the one that is not ddmr's
-        from ..control.protocol import REGISTRY
-        own = [k for k in c if k not in ("velocity_loop", "kinematic") and not getattr(REGISTRY.get(k), "builtin", False)]
-        gains, title = (c[own[0]] if own else {}), loop.rpartition(":")[2]
+        ddmrs = {"velocity_loop", "tracking", *(t.section_key() for t in TRACKING_REGISTRY.values())}
+        own = [k for k in c if k not in ddmrs and not getattr(REGISTRY.get(k), "builtin", False)]
+        gains = c[own[0]] if own else {}
     else:
-        from ..control.protocol import loop_title
-        gains, title = c.get(loop, {}), loop_title(loop)
+        gains = c.get(loop, {})
     text = _kv(gains)
     if loop == "pid" and gains.get("angular"):
         text += "; ω channel: " + _kv(gains["angular"])
-    return f"KBBC + {title}", text
+    return f"{loop_title(c.get('tracking', 'kbbc'))} + {loop_title(loop)}", _kv(c.get(law_key, {})), text
 
 
 def _disturbances(s: dict) -> str:
@@ -165,7 +168,7 @@ def _disturbances(s: dict) -> str:
 def scenario_rows(runs) -> list[tuple[str, list[str]]]:
     """(row label, one cell per run) of the scenario table."""
     rows = {"status": [], "robot": [], "actuator": [], "trajectory": [], "controller": [],
-            "kinematic gains": [], "velocity-loop gains": [], "disturbances": [], "simulation": [],
+            "tracking-law gains": [], "velocity-loop gains": [], "disturbances": [], "simulation": [],
             "warnings": []}
     for r in runs:
         s = r.scenario
@@ -179,9 +182,9 @@ def scenario_rows(runs) -> list[tuple[str, list[str]]]:
         traj = s.get("trajectory", {})
         rows["trajectory"].append(f"{traj.get('kind', '?')}: " + _kv(traj, skip=("kind", "points_m"))
                                   + (f", {len(traj['points_m'])} waypoints" if "points_m" in traj else ""))
-        name, gains = _controller(s)
+        name, law_gains, gains = _controller(s)
         rows["controller"].append(name)
-        rows["kinematic gains"].append(_kv(s.get("controller", {}).get("kinematic", {})))
+        rows["tracking-law gains"].append(law_gains)
         rows["velocity-loop gains"].append(gains)
         rows["disturbances"].append(_disturbances(s))
         sim = s.get("simulation", {})

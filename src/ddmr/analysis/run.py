@@ -218,7 +218,7 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     which = FIGURES if scenario.output.figures is True else (scenario.output.figures or [])
     if which and len(result.t_s) > 1:
         from ..control.protocol import loop_title
-        title = ", ".join(filter(None, [scenario.name, f"KBBC + {loop_title(result.meta['controller'].name)}"]))
+        title = ", ".join(filter(None, [scenario.name, f"{loop_title(result.meta['controller'].kinematic.name)} + {loop_title(result.meta['controller'].name)}"]))
         figs = run_figures(result, tmp / "figures", which, title=title, formats=formats,
                            note=f"ddmr {__version__}. {provenance_note(provenance, short=True)}",
                            progress=lambda done, total: tick("drawing the figures", done, total))

@@ -601,7 +601,8 @@ def assemble(state: SweepState) -> dict:
     atomic_file(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
     pick = subset(n, envelope_runs(n, state))
     traces = {loop: _traces(files[loop], pick, state.shown) for loop in sweep.controllers}
-    _figures(directory / "figures", per_loop, traces, sweep, columns, n)
+    law = loop_title((state.resolved.get("controller") or {}).get("tracking", "kbbc"))
+    _figures(directory / "figures", per_loop, traces, sweep, columns, n, law)
     meta = dict(ddmr_version=__version__, status="complete", runs=n, controllers=list(per_loop),
                 seed=sweep.seed, chunk_size=state.chunk_size, fingerprint=state.fingerprint,
                 finished_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
@@ -703,7 +704,8 @@ def _numeric(col: Column) -> bool:
 
 
 def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, columns: dict[str, Column],
-             n: int) -> None:
+             n: int, law: str = "KBBC") -> None:
+    """The sweep's figures; ``law``: the title of the base scenario's tracking law."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -721,7 +723,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         for loop, m in per_loop.items():
             x = m[key][np.isfinite(m[key])]
             if x.size:
-                ax.hist(x, bins=bins, alpha=0.6, label=f"KBBC + {loop_title(loop)} ({x.size} runs)")
+                ax.hist(x, bins=bins, alpha=0.6, label=f"{law} + {loop_title(loop)} ({x.size} runs)")
         ax.set_xlabel(f"{key} [{METRIC_UNITS.get(key, '-')}]")
         ax.set_ylabel("runs")
         ax.set_title(f"Distribution of {key} over the sweep, per controller")
@@ -741,9 +743,9 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)       # a time with no run left
             p5, p50, p95 = (np.nanpercentile(tr, q, axis=0) for q in (5, 50, 95))
-        line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"KBBC + {loop_title(loop)}, median")
+        line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"{law} + {loop_title(loop)}, median")
         ax.fill_between(t, np.maximum(p5, 1e-7), np.maximum(p95, 1e-7), color=line.get_color(), alpha=0.25,
-                        label=f"KBBC + {loop_title(loop)}, p5-p95")
+                        label=f"{law} + {loop_title(loop)}, p5-p95")
     ax.axhline(0.05, color="0.3", ls="--", lw=0.8, label="capture radius 5 cm")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("position error [m]")
@@ -762,7 +764,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
         for ax, metric in zip(axes, ("max_position_error_late_m", "e_y_rms")):
             for loop, m in per_loop.items():
-                ax.plot(x, m[metric][pick], ".", ms=3, alpha=0.6, label=f"KBBC + {loop_title(loop)}")
+                ax.plot(x, m[metric][pick], ".", ms=3, alpha=0.6, label=f"{law} + {loop_title(loop)}")
             ax.set_xlabel(key)
             ax.set_ylabel(f"{metric} [{METRIC_UNITS.get(metric, '-')}]")
             ax.grid(True, alpha=0.3)

@@ -1,20 +1,25 @@
-"""Controllers: kinematic backstepping and the velocity loops of the registry.
+"""Controllers: the tracking laws and the velocity loops of the registries.
 
-A velocity loop is one class on the protocol of :mod:`ddmr.control.protocol`; the loops
-that ship with ddmr are registered on import, a user's own with
-:func:`ddmr.control.register` (or named in a scenario as ``"FILE.py:CLASS"``).
+A velocity loop or a tracking law is one class on the protocol of
+:mod:`ddmr.control.protocol`; those that ship with ddmr are registered on import, a
+user's own loop with :func:`ddmr.control.register` (or named in a scenario as
+``"FILE.py:CLASS"``).
 """
 
-# ddmr's own loops, registered in this order (their kind in the shared kernel)
+# ddmr's own loops and laws, registered in this order (their kind in the shared kernel)
 from .pid import PIDGains, PIDVelocity  # noqa: I001
 from .sliding_mode import SlidingModeVelocity
 from .super_twisting import SuperTwistingVelocity
 from .computed_torque import ComputedTorqueVelocity
 from .backstepping import Backstepping
+from .ramsete import Ramsete
+from .ltv_lqr import LTVLQR
 from .gains import GAIN_SETS, LOOPS, make_controller
-from .protocol import N_LOOP_STATE, REGISTRY, VelocityLoop, get_loop, param, register
+from .protocol import (N_LOOP_STATE, REGISTRY, TRACKING_REGISTRY, TrackingLaw, VelocityLoop, get_loop,
+                       get_tracking, param, register, register_tracking)
 from .tracking import INFO_LABELS, TrackingController
 
-__all__ = ["GAIN_SETS", "INFO_LABELS", "LOOPS", "N_LOOP_STATE", "REGISTRY", "Backstepping",
-           "ComputedTorqueVelocity", "PIDGains", "PIDVelocity", "SlidingModeVelocity", "SuperTwistingVelocity",
-           "TrackingController", "VelocityLoop", "get_loop", "make_controller", "param", "register"]
+__all__ = ["GAIN_SETS", "INFO_LABELS", "LOOPS", "LTVLQR", "N_LOOP_STATE", "REGISTRY", "TRACKING_REGISTRY",
+           "Backstepping", "ComputedTorqueVelocity", "PIDGains", "PIDVelocity", "Ramsete", "SlidingModeVelocity",
+           "SuperTwistingVelocity", "TrackingController", "TrackingLaw", "VelocityLoop", "get_loop",
+           "get_tracking", "make_controller", "param", "register", "register_tracking"]

@@ -24,30 +24,21 @@ import math
 
 from .._jit import jit_inline
 from .._vecmath import sincos
-from ..model.params import _check
+from .protocol import TrackingLaw, param, register_tracking
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
-class Backstepping:
-    """Gains of the kinematic law. Defaults are the paper's (Table A2).
+class Backstepping(TrackingLaw):
+    """Gains of the kinematic law (KBBC). Defaults are the paper's (Table A2)."""
 
-    Attributes
-    ----------
-    k1 : float
-        Along-track gain [1/s], > 0.
-    k2 : float
-        Cross-track gain [1/m²], > 0.
-    k3 : float
-        Heading gain [1/m], > 0.
-    """
-
-    k1: float = 1.5
-    k2: float = 100.0
-    k3: float = 25.0
-
-    def __post_init__(self) -> None:
-        for name in ("k1", "k2", "k3"):
-            _check(self, name, positive=True)
+    k1: float = param(1.5, unit="1/s", symbol="k₁", gt=0.0, log=True, description="along-track gain")
+    k2: float = param(100.0, unit="1/m^2", symbol="k₂", gt=0.0, log=True, description="cross-track gain")
+    k3: float = param(25.0, unit="1/m", symbol="k₃", gt=0.0, log=True, description="heading gain")
+    name = "kbbc"
+    title = "KBBC"
+    summary = "kinematic backstepping (Kanayama), the paper's law"
+    section = "kinematic"
+    builtin = True
 
 
 @jit_inline
@@ -97,3 +88,12 @@ def backstepping(x, y, theta, v, omega, ref, k1, k2, k3):
     wcd = wdr + k2 * (vdr * ey + vr * eyd) + k3 * (vdr * se + vr * ce * ethd)
     lyap = 0.5 * (ex * ex + ey * ey) + (1.0 - ce) / k2
     return ex, ey, eth, vc, wc, vcd, wcd, lyap
+
+
+@jit_inline
+def _kbbc_law(c, s, ref):
+    return backstepping(s[0], s[1], s[2], s[3], s[4], ref, c.k1, c.k2, c.k3)
+
+
+Backstepping.law = _kbbc_law
+register_tracking(Backstepping)

@@ -1,4 +1,5 @@
-"""The controller protocol: what a velocity loop is, and the registry the rest is generated from.
+"""The controller protocol: what a velocity loop and a tracking law are, and the registries
+the rest is generated from.
 
 A velocity loop makes the body velocities ``(v, ω)`` follow the kinematic law's commands
 ``(v_c, ω_c)``. It is one class, in one file:
@@ -31,6 +32,20 @@ ddmr's own loops share one compiled kernel, cached, that branches on which one r
 loop from a user's file gets its own copies of the kernels, cached apart under a hash of
 its file, so an edit to it is always seen: :mod:`ddmr.sim.kernels`). ``docs/extending.md`` shows a
 complete example.
+
+A tracking law turns the pose error into the velocity commands ``(v_c, ω_c)`` (KBBC,
+Ramsete, LTV-LQR, ...). It is one class too: the same parameter dataclass, ``name``,
+``title``, ``summary``, ``Consts``, and a compiled ``law``::
+
+      law(c, s, ref) -> (e_x, e_y, e_θ, v_c, ω_c, v̇_c, ω̇_c, V)
+
+``c`` its ``Consts``; ``s`` the measured state; ``ref`` the reference
+``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)``. It returns the robot-frame errors it saw, the
+commands and their exact time derivatives (for the velocity loop's feed-forward; they
+use the measured ``v, ω``), and a Lyapunov function or cost-to-go (NaN if it has none).
+Its section is ``[controller.NAME]`` (KBBC's is ``[controller.kinematic]``, as always).
+Every tracking law composes with every velocity loop; each family has its own
+registry (:data:`REGISTRY`, :data:`TRACKING_REGISTRY`), one namespace of names.
 """
 
 from __future__ import annotations
@@ -47,20 +62,14 @@ from .._params import check_params, declarations, param  # noqa: F401 (the proto
 #: Most state slots a velocity loop may have.
 N_LOOP_STATE = 6
 
-REGISTRY: dict[str, type["VelocityLoop"]] = {}
-_BY_CONSTS: dict[type, type["VelocityLoop"]] = {}
-
-
-class VelocityLoop:
-    """Base of every velocity loop (see the module docstring for the protocol)."""
+class _Part:
+    """What velocity loops and tracking laws have in common."""
 
     name: ClassVar[str]
     title: ClassVar[str] = ""
     summary: ClassVar[str] = ""
-    state: ClassVar[tuple[str, ...]] = ()
     Consts: ClassVar[type]
     law: ClassVar[Any]
-    init: ClassVar[Any]
     builtin: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
@@ -94,63 +103,26 @@ class VelocityLoop:
         return gains, f"lower the gains ({gains})"
 
 
+class VelocityLoop(_Part):
+    """Base of every velocity loop (see the module docstring for the protocol)."""
+
+    state: ClassVar[tuple[str, ...]] = ()
+    init: ClassVar[Any]
+
+
+class TrackingLaw(_Part):
+    """Base of every tracking law (see the module docstring for the protocol)."""
+
+    #: its scenario section, ``[controller.SECTION]`` (default: its name)
+    section: ClassVar[str] = ""
+
+    @classmethod
+    def section_key(cls) -> str:
+        return cls.section or cls.name
+
+
 def _numeric(t) -> bool:
     return t in (float, int, bool)
-
-
-def register(cls: type[VelocityLoop]) -> type[VelocityLoop]:
-    """Add ``cls`` to :data:`REGISTRY` under ``cls.name`` (a class decorator); generates
-    ``Consts`` from its numeric parameters when the class declares none. Checks the
-    protocol and says what is missing."""
-    where = f"velocity loop {cls.__qualname__}"
-    if not (isinstance(cls, type) and issubclass(cls, VelocityLoop)):
-        raise TypeError(f"{where}: must subclass ddmr.control.VelocityLoop")
-    if not dataclasses.is_dataclass(cls):
-        raise TypeError(f"{where}: must be a dataclass (@dataclasses.dataclass(frozen=True, kw_only=True))")
-    name = getattr(cls, "name", None)
-    if not (isinstance(name, str) and name.isidentifier() and name.islower()):
-        raise TypeError(f"{where}: `name` must be a lower-case identifier, got {name!r}")
-    if name in ("kinematic", "velocity_loop") or (name in REGISTRY and REGISTRY[name] is not cls
-                                                    and REGISTRY[name].builtin):
-        raise ValueError(f"{where}: the name {name!r} is taken")
-    state = tuple(cls.state)
-    if len(state) > N_LOOP_STATE or not all(isinstance(s, str) for s in state):
-        raise TypeError(f"{where}: `state` must be at most {N_LOOP_STATE} names, got {cls.state!r}")
-    for fn in ("law", "init"):
-        if not callable(cls.__dict__.get(fn, getattr(cls, fn, None))):
-            raise TypeError(f"{where}: needs a compiled `{fn}` (see ddmr.control.protocol)")
-    if "Consts" not in cls.__dict__:
-        fields = [n for n, d in declarations(cls).items() if _numeric(d["type"])]
-        if not fields:
-            raise TypeError(f"{where}: needs numeric parameters or a `Consts` NamedTuple")
-        consts = NamedTuple(f"{cls.__name__}Consts", [(f, float) for f in fields])
-        consts.__module__ = cls.__module__
-        cls.Consts = consts
-    REGISTRY[name] = cls
-    _BY_CONSTS[cls.Consts] = cls
-    if cls.__dict__.get("builtin", False) and cls not in _BUILTIN:
-        if _UNION:
-            raise RuntimeError(f"{where}: ddmr's own loops must all be registered before the first is used")
-        _BUILTIN.append(cls)
-    return cls
-
-
-def get_loop(name: str) -> type[VelocityLoop]:
-    """The registered loop called ``name``; ``ValueError`` naming the choices otherwise."""
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown velocity loop {name!r}; expected one of {tuple(REGISTRY)} "
-                         "or FILE.py:CLASS") from None
-
-
-def loop_title(spec: str) -> str:
-    """The short name of ``velocity_loop = spec`` for labels: a registered loop's ``title``
-    (``"PID"``, ``"CT"``), a user's ``FILE.py:CLASS`` its class name."""
-    if ":" in spec:
-        return spec.rpartition(":")[2]
-    cls = REGISTRY.get(spec)
-    return (cls.title if cls is not None and cls.title else spec.upper())
 
 
 class BuiltinLoops(NamedTuple):
@@ -172,106 +144,216 @@ class OneLoop(NamedTuple):
     consts: tuple
 
 
-_BUILTIN: list[type] = []
-_UNION: dict[str, Any] = {}
+class BuiltinLaws(NamedTuple):
+    """:class:`BuiltinLoops` for ddmr's own tracking laws."""
+
+    kind: int
+    values: tuple
 
 
-def _union_layout() -> dict[type, tuple[int, int]]:
-    if "offsets" not in _UNION:
-        offsets, at = {}, 0
-        for cls in _BUILTIN:
-            offsets[cls] = (at, len(cls.Consts._fields))
-            at += len(cls.Consts._fields)
-        _UNION["offsets"], _UNION["size"] = offsets, at
-    return _UNION["offsets"]
+class OneLaw(NamedTuple):
+    """:class:`OneLoop` for a user's tracking law."""
+
+    kind: int
+    consts: tuple
 
 
-def kernel_loop_consts(loop: VelocityLoop, nominal):
-    """What the kernels get for ``loop``: its ``Consts`` (a user's loop) or, for ddmr's own,
-    the :class:`BuiltinLoops` holding them."""
-    k = loop.kernel_consts(nominal)
-    cls = type(loop)
-    if cls not in _BUILTIN:
-        return OneLoop(0, k)
-    offsets = _union_layout()
-    values = [0.0] * _UNION["size"]
-    at, n = offsets[cls]
-    values[at:at + n] = [float(v) for v in k]
-    return BuiltinLoops(_BUILTIN.index(cls), tuple(values))
+#: names a part may not take: the other keys of ``[controller]``
+_RESERVED = ("velocity_loop", "tracking", "kinematic")
 
 
-def loop_of(consts) -> type[VelocityLoop]:
-    """The loop class whose kernel constants ``consts`` are."""
-    if isinstance(consts, BuiltinLoops):
-        return _BUILTIN[consts.kind]
-    return _BY_CONSTS[type(consts.consts)]
+class Family:
+    """One kind of compiled part (velocity loops, tracking laws): its registry, the union
+    of ddmr's own members that their shared kernel branches on, and the generated dispatch
+    on the type of the kernel constants."""
+
+    def __init__(self, what: str, base: type, functions: tuple[str, ...], builtin_type, one_type):
+        self.what, self.base, self.functions = what, base, functions
+        self.Builtin, self.One = builtin_type, one_type
+        self.registry: dict[str, type] = {}
+        self.by_consts: dict[type, type] = {}
+        self.builtin: list[type] = []
+        self._union: dict[str, Any] = {}
+
+    def register(self, cls):
+        """Add ``cls`` under ``cls.name`` (a class decorator); generates ``Consts`` from its
+        numeric parameters when the class declares none. Checks the protocol and says what
+        is missing."""
+        where = f"{self.what} {cls.__qualname__}"
+        if not (isinstance(cls, type) and issubclass(cls, self.base)):
+            raise TypeError(f"{where}: must subclass ddmr.control.{self.base.__name__}")
+        if not dataclasses.is_dataclass(cls):
+            raise TypeError(f"{where}: must be a dataclass (@dataclasses.dataclass(frozen=True, kw_only=True))")
+        name = getattr(cls, "name", None)
+        if not (isinstance(name, str) and name.isidentifier() and name.islower()):
+            raise TypeError(f"{where}: `name` must be a lower-case identifier, got {name!r}")
+        taken = [f for f in FAMILIES if f is not self and name in f.registry]
+        if name in _RESERVED or taken or (name in self.registry and self.registry[name] is not cls
+                                          and self.registry[name].builtin):
+            raise ValueError(f"{where}: the name {name!r} is taken")
+        if issubclass(cls, VelocityLoop):
+            state = tuple(cls.state)
+            if len(state) > N_LOOP_STATE or not all(isinstance(s, str) for s in state):
+                raise TypeError(f"{where}: `state` must be at most {N_LOOP_STATE} names, got {cls.state!r}")
+        for fn in self.functions:
+            if not callable(cls.__dict__.get(fn, getattr(cls, fn, None))):
+                raise TypeError(f"{where}: needs a compiled `{fn}` (see ddmr.control.protocol)")
+        if "Consts" not in cls.__dict__:
+            fields = [n for n, d in declarations(cls).items() if _numeric(d["type"])]
+            if not fields:
+                raise TypeError(f"{where}: needs numeric parameters or a `Consts` NamedTuple")
+            consts = NamedTuple(f"{cls.__name__}Consts", [(f, float) for f in fields])
+            consts.__module__ = cls.__module__
+            cls.Consts = consts
+        self.registry[name] = cls
+        self.by_consts[cls.Consts] = cls
+        if cls.__dict__.get("builtin", False) and cls not in self.builtin:
+            if self._union:
+                raise RuntimeError(f"{where}: ddmr's own {self.what}s must all be registered before the first is used")
+            self.builtin.append(cls)
+        return cls
+
+    def get(self, name: str):
+        """The registered part called ``name``; ``ValueError`` naming the choices otherwise."""
+        try:
+            return self.registry[name]
+        except KeyError:
+            users = " or FILE.py:CLASS" if self.base is VelocityLoop else ""
+            raise ValueError(f"unknown {self.what} {name!r}; expected one of {tuple(self.registry)}{users}") from None
+
+    def _layout(self) -> dict[type, tuple[int, int]]:
+        if "offsets" not in self._union:
+            offsets, at = {}, 0
+            for cls in self.builtin:
+                offsets[cls] = (at, len(cls.Consts._fields))
+                at += len(cls.Consts._fields)
+            self._union["offsets"], self._union["size"] = offsets, at
+        return self._union["offsets"]
+
+    def kernel_consts(self, part, nominal):
+        """What the kernels get for ``part``: its ``Consts`` (a user's) in :attr:`One`, or,
+        for ddmr's own, the :attr:`Builtin` union holding them."""
+        k = part.kernel_consts(nominal)
+        cls = type(part)
+        if cls not in self.builtin:
+            return self.One(0, k)
+        offsets = self._layout()
+        values = [0.0] * self._union["size"]
+        at, n = offsets[cls]
+        values[at:at + n] = [float(v) for v in k]
+        return self.Builtin(self.builtin.index(cls), tuple(values))
+
+    def of(self, consts):
+        """The class whose kernel constants ``consts`` are."""
+        if isinstance(consts, self.Builtin):
+            return self.builtin[consts.kind]
+        return self.by_consts[type(consts.consts)]
+
+    def own(self, consts):
+        """A part's own ``Consts`` out of what the kernels get."""
+        if isinstance(consts, self.Builtin):
+            cls = self.builtin[consts.kind]
+            at, n = self._layout()[cls]
+            return cls.Consts(*consts.values[at:at + n])
+        return consts.consts
+
+    def dispatch(self, k, fn: str, args: str, result):
+        """The compiled dispatch of ``fn`` on the type of ``k``, generated: one call for a
+        user's part, a branch on ``k.kind`` over ddmr's own. ``result(cls)`` is the
+        expression returned from ``r``, what ``cls``'s function returned."""
+        cls = getattr(k, "instance_class", None)
+        if cls is self.Builtin:
+            parts = list(self.builtin)
+        elif cls is self.One and getattr(k.types[1], "instance_class", None) in self.by_consts:
+            parts = [self.by_consts[k.types[1].instance_class]]
+        else:
+            raise numba.core.errors.TypingError(f"not the Consts of a registered {self.what}: {k}")
+        ns: dict[str, Any] = {}
+        lines = [f"def f(k, {args}):"]
+        for j, part in enumerate(parts):
+            ns[f"F{j}"], ns[f"C{j}"] = getattr(part, fn), part.Consts
+            if cls is self.Builtin:
+                at, n = self._layout()[part]
+                own = f"C{j}(" + ", ".join(f"k.values[{at + m}]" for m in range(n)) + ")"
+                lines.append("    else:" if j == len(parts) - 1 else f"    {'if' if j == 0 else 'elif'} k.kind == {j}:")
+                pad = "        "
+            else:
+                own, pad = "k.consts", "    "
+            lines.append(f"{pad}r = F{j}({own}, {args})")
+            lines.append(f"{pad}return {result(part)}")
+        exec("\n".join(lines) + "\n", ns)
+        return ns["f"]
 
 
-def _own(consts):
-    """A loop's own ``Consts`` out of what the kernels get."""
-    if isinstance(consts, BuiltinLoops):
-        cls = _BUILTIN[consts.kind]
-        at, n = _union_layout()[cls]
-        return cls.Consts(*consts.values[at:at + n])
-    return consts.consts
+LOOPS = Family("velocity loop", VelocityLoop, ("law", "init"), BuiltinLoops, OneLoop)
+TRACKING = Family("tracking law", TrackingLaw, ("law",), BuiltinLaws, OneLaw)
+FAMILIES = (LOOPS, TRACKING)
+
+#: ``{name: class}`` of the velocity loops, ddmr's own first, in their kernel order
+REGISTRY = LOOPS.registry
+_BY_CONSTS = LOOPS.by_consts
+_BUILTIN = LOOPS.builtin
+#: ``{name: class}`` of the tracking laws
+TRACKING_REGISTRY = TRACKING.registry
+register = LOOPS.register
+register_tracking = TRACKING.register
+get_loop = LOOPS.get
+get_tracking = TRACKING.get
+kernel_loop_consts = LOOPS.kernel_consts
+kernel_tracking_consts = TRACKING.kernel_consts
+loop_of = LOOPS.of
+tracking_of = TRACKING.of
 
 
-# --- dispatch: the compiled kernels are specialised on the type of the loop's Consts -------
+def loop_title(spec: str) -> str:
+    """The short name of ``velocity_loop = spec`` (or of a tracking law) for labels: a
+    registered part's ``title`` (``"PID"``, ``"CT"``, ``"KBBC"``), a user's
+    ``FILE.py:CLASS`` its class name."""
+    if ":" in spec:
+        return spec.rpartition(":")[2]
+    cls = REGISTRY.get(spec) or TRACKING_REGISTRY.get(spec)
+    return (cls.title if cls is not None and cls.title else spec.upper())
+
+
+# --- dispatch: the compiled kernels are specialised on the type of each part's Consts -------
 
 def loop_law(k, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max):
     """``(u_R, u_L, rates, sigma_1, sigma_2)`` of the loop whose kernel constants are ``k``,
     the rates padded to :data:`N_LOOP_STATE` (compiled: generated per type)."""
-    own = _own(k)
+    own = LOOPS.own(k)
     u_r, u_l, rates, s1, s2 = _BY_CONSTS[type(own)].law(own, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max)
     return u_r, u_l, tuple(rates) + (0.0,) * (N_LOOP_STATE - len(rates)), s1, s2
 
 
 def loop_init(k, e_v, e_w):
     """The initial slots of the loop whose kernel constants are ``k``, padded to :data:`N_LOOP_STATE`."""
-    own = _own(k)
+    own = LOOPS.own(k)
     slots = _BY_CONSTS[type(own)].init(own, e_v, e_w)
     return tuple(slots) + (0.0,) * (N_LOOP_STATE - len(slots))
+
+
+def tracking_law(k, s, ref):
+    """``(e_x, e_y, e_θ, v_c, ω_c, v̇_c, ω̇_c, V)`` of the tracking law whose kernel
+    constants are ``k`` (compiled: generated per type)."""
+    own = TRACKING.own(k)
+    return TRACKING.by_consts[type(own)].law(own, s, ref)
 
 
 def _padded(items: list[str]) -> str:
     return "(" + ", ".join(items + ["0.0"] * (N_LOOP_STATE - len(items))) + ",)"
 
 
-def _dispatch(k, fn: str, args: str, result):
-    """The compiled dispatch of ``fn`` (``"law"`` or ``"init"``) on the type of ``k``,
-    generated: one call for a user's loop, a branch on ``k.kind`` over ddmr's own.
-    ``result(n)`` is the expression returned from ``r``, the loop's result, for a loop
-    of ``n`` state slots."""
-    cls = getattr(k, "instance_class", None)
-    if cls is BuiltinLoops:
-        loops = list(_BUILTIN)
-    elif cls is OneLoop and getattr(k.types[1], "instance_class", None) in _BY_CONSTS:
-        loops = [_BY_CONSTS[k.types[1].instance_class]]
-    else:
-        raise numba.core.errors.TypingError(f"not the Consts of a registered velocity loop: {k}")
-    ns: dict[str, Any] = {}
-    lines = [f"def f(k, {args}):"]
-    for j, loop in enumerate(loops):
-        ns[f"F{j}"], ns[f"C{j}"] = getattr(loop, fn), loop.Consts
-        if cls is BuiltinLoops:
-            at, n = _union_layout()[loop]
-            own = f"C{j}(" + ", ".join(f"k.values[{at + m}]" for m in range(n)) + ")"
-            lines.append("    else:" if j == len(loops) - 1 else f"    {'if' if j == 0 else 'elif'} k.kind == {j}:")
-            pad = "        "
-        else:
-            own, pad = "k.consts", "    "
-        lines.append(f"{pad}r = F{j}({own}, {args})")
-        lines.append(f"{pad}return {result(len(loop.state))}")
-    exec("\n".join(lines) + "\n", ns)
-    return ns["f"]
-
-
 @overload(loop_law, inline="always")
 def _loop_law_impl(k, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max):
-    return _dispatch(k, "law", "s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max",
-                     lambda n: f"r[0], r[1], {_padded([f'r[2][{j}]' for j in range(n)])}, r[3], r[4]")
+    return LOOPS.dispatch(k, "law", "s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max",
+                          lambda c: f"r[0], r[1], {_padded([f'r[2][{j}]' for j in range(len(c.state))])}, r[3], r[4]")
 
 
 @overload(loop_init, inline="always")
 def _loop_init_impl(k, e_v, e_w):
-    return _dispatch(k, "init", "e_v, e_w", lambda n: _padded([f"r[{j}]" for j in range(n)]))
+    return LOOPS.dispatch(k, "init", "e_v, e_w", lambda c: _padded([f"r[{j}]" for j in range(len(c.state))]))
+
+
+@overload(tracking_law, inline="always")
+def _tracking_law_impl(k, s, ref):
+    return TRACKING.dispatch(k, "law", "s, ref", lambda _: "r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]")

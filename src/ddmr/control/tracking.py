@@ -1,4 +1,4 @@
-"""The cascade: kinematic backstepping outside, a velocity loop inside (paper Fig 3)."""
+"""The cascade: a tracking law outside (KBBC by default), a velocity loop inside (paper Fig 3)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,11 @@ from typing import NamedTuple
 
 from .._jit import jit_inline
 from .._vecmath import fmax
-from ..model.plant import OMEGA, THETA, V, X, Y, Plant
-from .backstepping import Backstepping, backstepping
+from ..model.plant import OMEGA, V, Plant
+from .backstepping import Backstepping
 from .pid import PIDVelocity
-from .protocol import N_LOOP_STATE, VelocityLoop, kernel_loop_consts, loop_init, loop_law
+from .protocol import (N_LOOP_STATE, TRACKING_REGISTRY, TrackingLaw, VelocityLoop, kernel_loop_consts,
+                       kernel_tracking_consts, loop_init, loop_law, tracking_law)
 
 #: The controller's state: the velocity loop's slots, then the previous (limited) v_c, ω_c.
 N_CTRL_STATE = N_LOOP_STATE + 2
@@ -28,13 +29,12 @@ N_INFO = len(INFO_LABELS)
 class ControllerConsts(NamedTuple):
     """Flat constants of the whole controller for the compiled kernels: the velocity loop's
     (:func:`ddmr.control.protocol.kernel_loop_consts`, whose type the kernels are
-    specialised on; first, so that its kind is the first number of a flattened row), then
-    the cascade's."""
+    specialised on; first, so that its kind is the first number of a flattened row), the
+    tracking law's (:func:`ddmr.control.protocol.kernel_tracking_consts`, its kind right
+    after the loop's constants), then the cascade's."""
 
     loop: tuple
-    k1: float
-    k2: float
-    k3: float
+    track: tuple
     u_max: float
     limits: float                   # 1: apply the command limits below
     v_max: float
@@ -47,19 +47,22 @@ class ControllerConsts(NamedTuple):
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class TrackingController:
-    """KBBC producing ``(v_c, ω_c)`` and a velocity loop producing the wheel commands.
+    """A tracking law (``kinematic``, KBBC by default) producing ``(v_c, ω_c)`` and a
+    velocity loop producing the wheel commands.
 
     >>> from ddmr.control import SlidingModeVelocity
     >>> TrackingController(velocity=SlidingModeVelocity()).name
     'smc'
     """
 
-    kinematic: Backstepping = Backstepping()
+    kinematic: TrackingLaw = Backstepping()
     velocity: VelocityLoop = PIDVelocity()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.kinematic, Backstepping):
-            raise TypeError(f"`kinematic` must be Backstepping, got {self.kinematic!r}.")
+        if not (isinstance(self.kinematic, TrackingLaw)
+                and TRACKING_REGISTRY.get(self.kinematic.name) is type(self.kinematic)):
+            raise TypeError(f"`kinematic` must be a registered tracking law ({', '.join(TRACKING_REGISTRY)}), "
+                            f"got {type(self.kinematic).__name__}.")
         from .protocol import REGISTRY
         if not (isinstance(self.velocity, VelocityLoop) and REGISTRY.get(self.velocity.name) is type(self.velocity)):
             raise TypeError(f"`velocity` must be a registered velocity loop ({', '.join(REGISTRY)}), "
@@ -67,12 +70,17 @@ class TrackingController:
 
     @property
     def name(self) -> str:
+        """The velocity loop's name."""
         return self.velocity.name
+
+    @property
+    def label(self) -> str:
+        """``TRACKING+LOOP``, e.g. ``"kbbc+pid"``."""
+        return f"{self.kinematic.name}+{self.velocity.name}"
 
     def consts(self, nominal: Plant, *, limits=None, period_s: float = 1.0) -> ControllerConsts:
         """Constants for the kernels, with ``nominal`` the plant the controller believes in,
         optional :class:`ddmr.sim.disturbances.CommandLimits` and the control period [s]."""
-        k = self.kinematic
         lim = dict(limits=0.0, v_max=math.inf, a_v_max=math.inf, w_max=math.inf, a_w_max=math.inf,
                    wheel_max=math.inf)
         if limits is not None and limits.active:
@@ -81,8 +89,9 @@ class TrackingController:
                        w_max=limits.angular_z_max_velocity,
                        a_w_max=limits.angular_z_max_acceleration,
                        wheel_max=limits.wheel_max_velocity)
-        return ControllerConsts(k1=k.k1, k2=k.k2, k3=k.k3, u_max=nominal.input_limit, period=period_s,
-                                loop=kernel_loop_consts(self.velocity, nominal), **lim)
+        return ControllerConsts(loop=kernel_loop_consts(self.velocity, nominal),
+                                track=kernel_tracking_consts(self.kinematic, nominal),
+                                u_max=nominal.input_limit, period=period_s, **lim)
 
     def sample_period_limit_s(self, *, named: bool = False):
         """Smallest time constant of the velocity loop's filters in use (derivative filter,
@@ -131,8 +140,7 @@ def controller_law(s, xc, ref, cc, pn):
     N_INFO-tuple). ``pn`` is the nominal plant's :class:`PlantConsts`. Scalars in, scalars
     out, so that a loop over runs vectorises.
     """
-    ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
-        s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
+    ex, ey, eth, vc, wc, vcd, wcd, lyap = tracking_law(cc.track, s, ref)
     if cc.limits > 0.0:
         vl, wl = limit_commands(vc, wc, xc[_PREV], xc[_PREV + 1], cc, pn)
         limited = 1.0 if (vl != vc or wl != wc) else 0.0
@@ -167,8 +175,7 @@ def controller_eval(s, xc, ref, cc, pn, dxc, info):
 def controller_init(s, ref, cc, xc):
     """Initial controller state: the velocity loop's ``init`` on the first errors, the
     previous command at the measured velocity."""
-    ex, ey, eth, vc, wc, vcd, wcd, lyap = backstepping(
-        s[X], s[Y], s[THETA], s[V], s[OMEGA], ref, cc.k1, cc.k2, cc.k3)
+    ex, ey, eth, vc, wc, vcd, wcd, lyap = tracking_law(cc.track, s, ref)
     slots = loop_init(cc.loop, vc - s[V], wc - s[OMEGA])
     for j in range(N_LOOP_STATE):
         xc[j] = slots[j]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from ..control.backstepping import Backstepping
 from ..control.tracking import TrackingController
 from ..model.params import MotorParams, RobotParams
 from ..model.plant import DCMotors, IdealTorque, Plant
@@ -98,7 +97,7 @@ def build(s: Scenario) -> RunSpec:
 
     nominal, real = plant_of(robot, motor), plant_of(real_robot, real_motor)
     controller = _guard("controller", lambda: TrackingController(
-        kinematic=Backstepping(**s.controller.kinematic.model_dump()),
+        kinematic=s.controller.tracking_class(**s.controller.tracking_section().model_dump()),
         velocity=_velocity_loop(s.controller)))
     _guard(f"controller.{s.controller.loop_class.name}", lambda: controller.consts(nominal))
     trajectory = _guard("trajectory", lambda: _trajectory(s.trajectory))

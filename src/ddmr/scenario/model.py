@@ -243,27 +243,20 @@ def section_model(cls, doc: str | None = None, name: str | None = None) -> type[
 
 
 def _controller_model():
-    from ..control.protocol import REGISTRY
-    builtin = {name: cls for name, cls in REGISTRY.items() if cls.builtin}
-    fields = {name: (section_model(cls), Field(default_factory=section_model(cls),
-                                               description=f"{cls.title}: {cls.summary}"))
-              for name, cls in builtin.items()}
+    from ..control.protocol import REGISTRY, TRACKING_REGISTRY
+    laws = {cls.section_key(): cls for cls in TRACKING_REGISTRY.values() if cls.builtin}
+    loops = {name: cls for name, cls in REGISTRY.items() if cls.builtin}
+    fields = {key: (section_model(cls), Field(default_factory=section_model(cls),
+                                              description=f"{cls.title}: {cls.summary}"))
+              for key, cls in {**laws, **loops}.items()}
     return create_model("Controller", __base__=_ControllerBase, __doc__=(
-        "Kinematic backstepping outside, a velocity loop inside."), **fields)
+        "A tracking law outside (kinematic backstepping by default), a velocity loop inside."), **fields)
 
 
 Robot = section_model(RobotParams, "Mass and geometry (paper Table A1).", "Robot")
 Motors = section_model(MotorParams, (
     "DC motors, one per wheel. The defaults are ASSUMED (the paper gives none): a run's metadata.json and "
     "figures state the values used and which were not set."), "Motors")
-
-
-class Kinematic(Section):
-    """Kinematic backstepping (Kanayama) gains, paper Table A2."""
-
-    k1: Pos = Field(1.5, description="along-track gain [1/s]")
-    k2: Pos = Field(100.0, description="cross-track gain [1/m^2]")
-    k3: Pos = Field(25.0, description="heading gain [1/m]")
 
 
 class _ControllerBase(Section):
@@ -273,7 +266,16 @@ class _ControllerBase(Section):
         "which velocity loop runs: one of ddmr's (pid, smc, sta, computed_torque) or a user's own, "
         "\"FILE.py:CLASS\" (the file relative to the scenario file; its parameters in [controller.NAME], "
         "NAME its class's `name`; docs/extending.md)"))
-    kinematic: Kinematic = Kinematic()
+    tracking: str = Field("kbbc", description=(
+        "which tracking law turns the pose error into (v_c, omega_c): kbbc (kinematic backstepping, the paper's; "
+        "its gains in [controller.kinematic]), ramsete, ltv_lqr (each in [controller.NAME]); docs/controllers.md"))
+
+    @field_validator("tracking")
+    @classmethod
+    def _known_tracking(cls, v):
+        from ..control.protocol import get_tracking
+        get_tracking(v)
+        return v
 
     @field_validator("velocity_loop")
     @classmethod
@@ -314,6 +316,16 @@ class _ControllerBase(Section):
     def loop_section(self):
         """The validated section of the velocity loop that runs."""
         return getattr(self, self.loop_class.name)
+
+    @property
+    def tracking_class(self):
+        """The class of the tracking law that runs."""
+        from ..control.protocol import get_tracking
+        return get_tracking(self.tracking)
+
+    def tracking_section(self):
+        """The validated section of the tracking law that runs."""
+        return getattr(self, self.tracking_class.section_key())
 
 
 Controller = _controller_model()

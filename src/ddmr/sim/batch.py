@@ -27,8 +27,7 @@ import numba
 import numpy as np
 
 from .._jit import jit, jit_inline
-from .._layout import flatten, layout, strided_reader, unflatten
-from ..control.protocol import loop_of
+from .._layout import flatten, kind_leaves, layout, strided_reader, unflatten
 from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.motor import saturate
 from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
@@ -130,8 +129,8 @@ def _lane(w, row, l):
 _read_state = strided_reader(_STATE, LANES, name="read_state")
 _read_ctrl_state = strided_reader(_CTRL_STATE, LANES, name="read_ctrl_state")
 _read_noise = strided_reader(_NOISE, LANES, name="read_noise")
-_read_plant = strided_reader(_PC0, LANES, head=True, name="read_plant")
-_read_cc = strided_reader(_CC0, LANES, head=True, name="read_cc")
+_read_plant = strided_reader(_PC0, LANES, given=(0,), name="read_plant")
+_read_cc = strided_reader(_CC0, LANES, given=kind_leaves(_CC0), name="read_cc")
 
 
 @jit_inline
@@ -151,10 +150,10 @@ def _lane_plant(w, row, l, actuator):
 
 
 @jit_inline
-def _lane_controller(w, row, l, kind):
-    """The controller constants of lane ``l`` (its loop's kind, the same in every lane,
-    given: a branch on it is then the same for all lanes)."""
-    return _read_cc(w, row * LANES + l, kind)
+def _lane_controller(w, row, l, kind, tkind):
+    """The controller constants of lane ``l`` (its loop's and its tracking law's kinds, the
+    same in every lane, given: a branch on them is then the same for all lanes)."""
+    return _read_cc(w, row * LANES + l, kind, tkind)
 
 
 @jit_inline
@@ -164,7 +163,7 @@ def _set_rows(w, row, l, values):
 
 
 @jit_inline
-def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind):
+def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind, tkind):
     """Every lane at sample ``k``: measurement, controller (the command into ``_CMD``, and
     into ``_U`` at once without delay; zero for a lane that diverged), then the sample into
     the running metric sums, with the held command of ``_U`` and the errors of the true pose."""
@@ -176,7 +175,7 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind):
         noise = _read_noise(w, _NZ * LANES + l)
         xc = _lane_controller_state(w, _XC, l)
         u_r, u_l, d, info, c_r, c_l = sample_step(s, k, noise, cpr, _lane(w, _CNT, l), _lane(w, _CNT + 1, l),
-                                                  period, pn, pc, xc, ref, _lane_controller(w, _CC, l, kind))
+                                                  period, pn, pc, xc, ref, _lane_controller(w, _CC, l, kind, tkind))
         w[_CNT * LANES + l] = c_r
         w[(_CNT + 1) * LANES + l] = c_l
         for j in range(N_CTRL_STATE):
@@ -217,7 +216,7 @@ def _lanes_check(w):
 
 
 @jit
-def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, phases, phase_steps, jumps,
+def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tkind, phases, phase_steps, jumps,
                  pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every,
                  traces):
     """Runs ``lo .. lo + nl − 1`` (``nl <= LANES``) together; see :func:`_lanes_kernel`."""
@@ -267,7 +266,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, pha
                 w[_U * LANES + l] = queue[l, slot_out, 0] if k >= delay else 0.0
                 w[(_U + 1) * LANES + l] = queue[l, slot_out, 1] if k >= delay else 0.0
         r = ref[k]
-        _lanes_sample(w, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, kind)
+        _lanes_sample(w, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, kind, tkind)
         if delay > 0:
             slot_in = k % (delay + 1)
             for l in range(LANES):
@@ -300,7 +299,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, pha
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, kind, phases, phase_steps, jumps, pn_rows,
+def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, kind, tkind, phases, phase_steps, jumps, pn_rows,
                   cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every, traces):
     """Sampled mode, RK4, one velocity loop: groups of LANES runs in parallel over the cores.
     Each step of a group (measurement and controller, metrics, RK4 substeps) is one loop
@@ -308,7 +307,7 @@ def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, kind, phases, ph
     n = z0.shape[0]
     for g in numba.prange((n + LANES - 1) // LANES):
         _lanes_group(g * LANES, min(LANES, n - g * LANES), z0, ref, n_steps, substeps, period, actuator,
-                     kind, phases, phase_steps, jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay,
+                     kind, tkind, phases, phase_steps, jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay,
                      u_max, windows, out, ok, trace_every, traces)
 
 
@@ -391,17 +390,17 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     cpr, delay = int(d0.encoder_counts_per_rev or 0), min(int(d0.delay_samples), n_steps + 1)
     every = max(trace_every, 1)
     per_run = np.ones(n, dtype=np.bool_)
-    loops = [(type(r.cc.loop), r.cc.loop[0]) for r in runs]
-    for key in dict.fromkeys(loops):                # one velocity loop per kernel call
-        run_idx = np.array([i for i, c in enumerate(loops) if c == key])
-        k = kernels(loop_of(runs[run_idx[0]].cc.loop), runs[run_idx[0]].cc)
-        kind = int(key[1])
+    parts = [(type(r.cc.loop), r.cc.loop[0], type(r.cc.track), r.cc.track[0]) for r in runs]
+    for key in dict.fromkeys(parts):                # one velocity loop and tracking law per kernel call
+        run_idx = np.array([i for i, c in enumerate(parts) if c == key])
+        k = kernels(runs[run_idx[0]].cc)
+        kind, tkind = int(key[1]), int(key[3])
         per_run = np.ones(run_idx.size, dtype=np.bool_)
         if kw["mode"] == "sampled" and kw["integrator"] == "rk4" and run_idx.size >= MIN_LANE_RUNS:
             per_run[:] = False                      # (fewer runs than pay for a group's lanes: run by run)
             idx = run_idx
             o, f, tr = out[idx], ok[idx], traces[idx]
-            k["_lanes_kernel"](z0[idx], ref, n_steps, substeps, period, int(runs[idx[0]].pn.actuator), kind,
+            k["_lanes_kernel"](z0[idx], ref, n_steps, substeps, period, int(runs[idx[0]].pn.actuator), kind, tkind,
                                phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx],
                                noise_std[idx], noise_seed[idx], cpr, delay, u_max[idx], windows[idx], o, f, every, tr)
             out[idx], ok[idx], traces[idx] = o, f, tr

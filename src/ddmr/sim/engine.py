@@ -317,7 +317,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     plant : Plant
         The real robot and actuators (before any payload).
     controller : TrackingController
-        KBBC + velocity loop.
+        A tracking law (KBBC by default) and a velocity loop.
     trajectory : Trajectory
         The reference.
     duration_s : float
@@ -426,7 +426,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     delay = min(int(dist.delay_samples), n_steps + 1)
     counts, queue = np.zeros(2), np.zeros((delay + 1, 2))
     segment = n_steps + 1 if progress is None else max(1, _PROGRESS_SAMPLES)
-    kern = kernels(type(controller.velocity), run.cc)
+    kern = kernels(run.cc)
     run_segment = kern["_run_segment"]
     k = 0
     if backend is not None:
@@ -502,7 +502,7 @@ def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dis
     z0[V] *= jumps[0][0]           # a payload dropped at t = 0 onto a moving robot
     z0[OMEGA] *= jumps[0][1]
     # through the kernels: a user's loop must never reach a cached dispatcher (ddmr.sim.kernels)
-    kernels(type(controller.velocity), cc)["controller_init"](z0[:N_STATE], ref0, cc, z0[N_STATE:])
+    kernels(cc)["controller_init"](z0[:N_STATE], ref0, cc, z0[N_STATE:])
     noise = dist.noise
     return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
                      np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,

@@ -52,38 +52,45 @@ def _specialised() -> dict:
     return found
 
 
-def kernels(loop_cls, template) -> dict:
-    """``{name: dispatcher}`` of the engine's and the batch engine's kernels for ``loop_cls``;
-    ``template``: controller constants of one of its runs (their type is what counts)."""
-    if getattr(loop_cls, "builtin", False):
+def kernels(cc) -> dict:
+    """``{name: dispatcher}`` of the engine's and the batch engine's kernels for the
+    controller constants ``cc`` (:class:`ddmr.control.tracking.ControllerConsts`: their
+    type is what counts): ddmr's own where its velocity loop and tracking law are ddmr's,
+    else copies for the user's parts."""
+    from ..control.protocol import loop_of, tracking_of
+    parts = (loop_of(cc.loop), tracking_of(cc.track))
+    if all(getattr(c, "builtin", False) for c in parts):
         return _specialised()
-    if loop_cls not in _USER:
+    if parts not in _USER:
         from .._jit import copies
-        from .._layout import strided_reader
+        from .._layout import kind_leaves, strided_reader
         from .batch import LANES
-        reader = strided_reader(template, LANES, head=True, name="read_cc")
-        _USER[loop_cls] = copies(_specialised(), overrides={"_CC0": template, "_read_cc": reader},
-                                 cache_dir=user_cache_dir(loop_cls))
-    return _USER[loop_cls]
+        reader = strided_reader(cc, LANES, given=kind_leaves(cc), name="read_cc")
+        _USER[parts] = copies(_specialised(), overrides={"_CC0": cc, "_read_cc": reader},
+                              cache_dir=user_cache_dir(*parts))
+    return _USER[parts]
 
 
-def user_cache_dir(loop_cls) -> Path | None:
-    """The cache directory of the kernels for a user's ``loop_cls`` (created), or None where
-    none can be written."""
+def user_cache_dir(*parts) -> Path | None:
+    """The cache directory of the kernels for a user's velocity loop (and tracking law),
+    ``parts`` their classes (created), or None where none can be written."""
     import numba
 
     root = os.environ.get("DDMR_CACHE_DIR") or Path(
         os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ddmr"
     digest = hashlib.sha256()
-    try:
-        digest.update(Path(inspect.getfile(loop_cls)).read_bytes())
-    except (OSError, TypeError):
-        return None                     # defined where its source cannot be read: not cached
-    digest.update(f"{loop_cls.__module__}.{loop_cls.__qualname__} numba {numba.__version__}".encode())
+    users = [c for c in parts if not getattr(c, "builtin", False)]
+    for cls in users:
+        try:
+            digest.update(Path(inspect.getfile(cls)).read_bytes())
+        except (OSError, TypeError):
+            return None                 # defined where its source cannot be read: not cached
+        digest.update(f"{cls.__module__}.{cls.__qualname__}".encode())
+    digest.update(f"{[c.__qualname__ for c in parts]} numba {numba.__version__}".encode())
     package = Path(__file__).resolve().parents[1]
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
-    where = Path(root) / "kernels" / f"{Path(inspect.getfile(loop_cls)).stem}-{digest.hexdigest()[:16]}"
+    where = Path(root) / "kernels" / f"{Path(inspect.getfile(users[0])).stem}-{digest.hexdigest()[:16]}"
     try:
         where.mkdir(parents=True, exist_ok=True)
         probe = where / ".writable"
