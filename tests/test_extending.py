@@ -206,3 +206,22 @@ import sys
 from ddmr.scenario import build, load_scenario
 print("ok" if build(load_scenario(sys.argv[1])).simulate().ok else "failed")
 """
+
+
+def test_ddmrs_own_kernels_are_stamped_with_the_whole_package(tmp_path):
+    # numba stamps a cached function with its own file only; an inlined callee's file that
+    # changed (an upgrade, an edit) would leave stale machine code: every ddmr kernel's stamp
+    # is the hash of all of ddmr's source instead
+    from ddmr._jit import source_hash
+    from ddmr.sim import batch, engine
+    for kernel in (engine._run_kernel, batch._lanes_kernel, batch.log_metrics):
+        assert kernel._cache._impl.locator.get_source_stamp() == ("ddmr", source_hash())
+    # the hash sees a change in any file, and nothing else
+    for name in ("a.py", "sub/b.py"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("x = 1\n")
+    before = source_hash(tmp_path)
+    (tmp_path / "notes.txt").write_text("not source")
+    assert source_hash(tmp_path) == before
+    (tmp_path / "sub" / "b.py").write_text("x = 2\n")
+    assert source_hash(tmp_path) != before

@@ -11,7 +11,9 @@ Set ``NUMBA_DISABLE_JIT=1`` to run the very same functions as pure Python.
 """
 
 import contextlib
+import hashlib
 import warnings
+from pathlib import Path
 
 import numba
 from numba.core.errors import NumbaIRAssumptionWarning
@@ -20,6 +22,62 @@ from numba.core.errors import NumbaIRAssumptionWarning
 # controller's law, inlined through the generated dispatch of ddmr.control.protocol); the
 # code is correct (the engines' results are tested bit for bit), the warning is noise.
 warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
+
+def source_hash(root: Path | None = None) -> bytes:
+    """SHA-256 of every ``.py`` file under ``root`` (default: the ddmr package, hashed once
+    per process), their paths and contents."""
+    if root is None and _HASH:
+        return _HASH[0]
+    digest = hashlib.sha256()
+    base = _PACKAGE if root is None else Path(root)
+    for path in sorted(base.rglob("*.py")):
+        digest.update(path.relative_to(base).as_posix().encode() + b"\0" + path.read_bytes())
+    if root is None:
+        _HASH.append(digest.digest())
+    return digest.digest()
+
+
+_PACKAGE = Path(__file__).resolve().parent
+_HASH: list[bytes] = []
+
+
+def _package_locators() -> None:
+    """Make numba's cache of every ddmr kernel stale when ANY ddmr source file changes.
+
+    numba stamps a cached function with its own file only, and inlined callees from other
+    files are compiled into it: an upgrade (or an edit) that changed only a callee's file
+    would load stale machine code, silently. Each of numba's file-backed locators gets a
+    twin, first in the list, for the functions of ddmr's files: the same cache directory,
+    stamped with :func:`source_hash` instead."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
+    mixin = getattr(caching, "_SourceFileBackedLocatorMixin", object)
+    twins = []
+    for base in impl._locator_classes:
+        if not (isinstance(base, type) and issubclass(base, mixin)) or getattr(base, "_ddmr", False):
+            continue
+
+        class Twin(base):
+            _ddmr = True
+
+            def get_source_stamp(self):
+                return ("ddmr", source_hash())
+
+            @classmethod
+            def from_function(cls, py_func, py_file):
+                try:
+                    inside = Path(py_file).resolve().is_relative_to(_PACKAGE)
+                except (OSError, ValueError):
+                    inside = False
+                return super().from_function(py_func, py_file) if inside else None
+
+        Twin.__name__ = Twin.__qualname__ = f"Ddmr{base.__name__}"
+        twins.append(Twin)
+    impl._locator_classes[:0] = twins
+
+
+_package_locators()
 
 jit = numba.njit(cache=True, error_model="numpy")
 jit_inline = numba.njit(cache=True, error_model="numpy", inline="always")

@@ -166,3 +166,20 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
     # and the laws do differ: the same draw under each law gives other numbers
     first = {t: simulate_batch([spec(t, "smc", 1)])["e_y_iae"][0] for t in TRACKING_REGISTRY}
     assert len(set(first.values())) == len(first)
+
+
+def test_a_chaotic_run_is_its_single_run_in_both_batch_paths():
+    # the paper's PID, unstable as a 1 kHz digital loop, saturates into a chaotic limit
+    # cycle: any difference between the engines, down to one rounding (a stale cached kernel
+    # did it once), grows to centimetres; the same code gives the same bits
+    from pathlib import Path
+
+    from ddmr.scenario import load_scenario
+    from ddmr.sim.batch import MIN_LANE_RUNS
+    path = Path(__file__).resolve().parents[2] / "src" / "ddmr" / "scenarios" / "paper_payload_pid.toml"
+    spec = build(load_scenario(path, ['simulation.mode="sampled"']))
+    ok, want = _single_metrics(spec)
+    assert ok and want[METRIC_KEYS.index("max_position_error_late_m")] > 0.5      # far from the path
+    for batch in (simulate_batch([spec] * MIN_LANE_RUNS), simulate_batch([spec])):
+        for i in range(len(batch["ok"])):
+            assert np.array_equal([batch[key][i] for key in METRIC_KEYS], want, equal_nan=True)

@@ -87,9 +87,8 @@ def user_cache_dir(*parts) -> Path | None:
             return None                 # defined where its source cannot be read: not cached
         digest.update(f"{cls.__module__}.{cls.__qualname__}".encode())
     digest.update(f"{[c.__qualname__ for c in parts]} numba {numba.__version__}".encode())
-    package = Path(__file__).resolve().parents[1]
-    for path in sorted(package.rglob("*.py")):
-        digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
+    from .._jit import source_hash
+    digest.update(source_hash())
     where = Path(root) / "kernels" / f"{Path(inspect.getfile(users[0])).stem}-{digest.hexdigest()[:16]}"
     try:
         where.mkdir(parents=True, exist_ok=True)
