@@ -14,12 +14,14 @@ from .computed_torque import ComputedTorqueVelocity
 from .backstepping import Backstepping
 from .ramsete import Ramsete
 from .ltv_lqr import LTVLQR
+from .pure_pursuit import PurePursuit
 from .gains import GAIN_SETS, LOOPS, make_controller
 from .protocol import (N_LOOP_STATE, REGISTRY, TRACKING_REGISTRY, TrackingLaw, VelocityLoop, get_loop,
                        get_tracking, param, register, register_tracking)
 from .tracking import INFO_LABELS, TrackingController
 
 __all__ = ["GAIN_SETS", "INFO_LABELS", "LOOPS", "LTVLQR", "N_LOOP_STATE", "REGISTRY", "TRACKING_REGISTRY",
-           "Backstepping", "ComputedTorqueVelocity", "PIDGains", "PIDVelocity", "Ramsete", "SlidingModeVelocity",
+           "Backstepping", "ComputedTorqueVelocity", "PIDGains", "PIDVelocity", "PurePursuit", "Ramsete",
+           "SlidingModeVelocity",
            "SuperTwistingVelocity", "TrackingController", "TrackingLaw", "VelocityLoop", "get_loop",
            "get_tracking", "make_controller", "param", "register", "register_tracking"]

@@ -268,7 +268,8 @@ class _ControllerBase(Section):
         "NAME its class's `name`; docs/extending.md)"))
     tracking: str = Field("kbbc", description=(
         "which tracking law turns the pose error into (v_c, omega_c): kbbc (kinematic backstepping, the paper's; "
-        "its gains in [controller.kinematic]), ramsete, ltv_lqr (each in [controller.NAME]); docs/controllers.md"))
+        "its gains in [controller.kinematic]), ramsete, ltv_lqr, pure_pursuit (each in [controller.NAME]); "
+        "docs/controllers.md"))
 
     @field_validator("tracking")
     @classmethod
@@ -295,7 +296,8 @@ class _ControllerBase(Section):
         own = loop.name if not loop.builtin else None
         unknown = [k for k in extra if k != own]
         if unknown:
-            raise PydanticCustomError("extra_forbidden", f"unknown key(s) {unknown} in [controller]")
+            raise ValueError(f"controller.{unknown[0]}: unknown key (check its spelling, or that it is the section "
+                             f"of the velocity loop that runs: velocity_loop = {self.velocity_loop!r})")
         if own is not None:
             try:
                 section = section_model(loop).model_validate(extra.get(own, {}), context=info.context)
