@@ -1,14 +1,15 @@
 """LTV-LQR: an LQR on the unicycle's error dynamics linearised about the reference,
 scheduled on the reference speed (the idea of WPILib's ``LTVUnicycleController``).
 
-The robot-frame error ``e = (e_x, e_y, e_θ)`` of :func:`ddmr.control.backstepping.tracking_errors`,
-with the inputs ``δu = (v − v_r, ω − ω_r)``, linearised about the reference moving at
-``v_r``::
+The robot-frame error ``e = (e_x, e_y, e_θ)`` of :func:`ddmr.control.backstepping.tracking_errors`
+(reference minus robot), with the inputs ``δu = (v − v_r, ω − ω_r)``, linearised about the
+reference moving at ``v_r``::
 
-    ė = A e + B δu,      A = [[0, 0, 0], [0, 0, v_r], [0, 0, 0]],   B = [[1, 0], [0, 0], [0, 1]]
+    ė = A e − B δu,      A = [[0, 0, 0], [0, 0, v_r], [0, 0, 0]],   B = [[1, 0], [0, 0], [0, 1]]
 
-(``ė_x = δv``, ``ė_y = v_r e_θ``, ``ė_θ = δω`` to first order; the sign of ``B`` follows from
-``e`` being reference minus robot, so ``δu`` is added). The LQR gain of ``∫ eᵀQe + δuᵀRδu``
+(``ė_x = −δv``, ``ė_y = v_r e_θ``, ``ė_θ = −δω`` to first order: the robot-minus-reference
+error ``−e`` obeys ``A`` and ``+B``, the system the LQR is solved for), so ``δu = K e``
+gives ``ė = (A − B K) e``. The LQR gain of ``∫ eᵀQe + δuᵀRδu``
 with Bryson's weights ``Q = diag(1/q_x², 1/q_y², 1/q_θ²)``, ``R = diag(1/r_v², 1/r_ω²)``
 has a closed form: the ``e_x`` channel is a scalar integrator, ``(e_y, e_θ)`` a double
 integrator scaled by ``v_r``, and the continuous algebraic Riccati equation gives::
