@@ -1,4 +1,4 @@
-"""Command line: ``ddmr init | validate | run | sweep | schema | reproduce | report | animate | plant``.
+"""Command line: ``ddmr init | validate | run | sweep | compare | schema | reproduce | report | animate | plant``.
 
 User errors print one line, ``ddmr: error: ...``, to stderr and exit with status 2; no
 traceback, and no output file is left behind (outputs are written to a temporary
@@ -318,6 +318,39 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from rich.console import Console
+
+    from .analysis import compare
+    from .analysis.outputs import said
+    from .scenario import ScenarioError
+    start = time.perf_counter()
+    try:
+        plan = compare.plan(args.file, args.controllers, overrides=args.set, sweep_path=args.sweep,
+                            rank_by=args.rank_by)
+        with _stage_progress(True) as progress:
+            outcome = compare.run_compare(plan, args.out, force=args.force, progress=progress)
+    except ScenarioError as exc:
+        raise UserError("\n".join(exc.problems)) from None
+    except compare.CompareError as exc:
+        raise UserError(str(exc)) from None
+    table = compare.ranking_table(outcome)
+    console = Console(highlight=False)
+    if not console.is_terminal:                 # a file or a pipe: the table's own width, never wrapped
+        console = Console(highlight=False, width=Console(width=1000).measure(table).maximum)
+    console.print(table)
+    print(f"{said(outcome.target)}/ (ranking.json, ranking.csv, report.html, figures/) in "
+          f"{time.perf_counter() - start:.1f} s")
+    for note in compare.notes(outcome):
+        print(f"ddmr: warning: {note}", file=sys.stderr)
+    for r in outcome.records:                   # warnings and divergences are results: the exit status stays 0
+        for warning in r["warnings"]:
+            print(f"ddmr: warning: {args.file}: {r['controller']}: {warning}", file=sys.stderr)
+        if not r["ok"]:
+            print(f"ddmr: warning: {args.file}: {r['controller']}: {r['reason']}", file=sys.stderr)
+    return 0
+
+
 def _check_draws(checked) -> None:
     """Every draw of a sweep, checked, with a progress bar when that takes a while."""
     n = checked.sweep.draws * len(checked.sweep.controllers)
@@ -530,6 +563,24 @@ def build_parser() -> argparse.ArgumentParser:
                         "sent to a Dask cluster")
     w.add_argument("--scheduler", metavar="ADDRESS", help="the Dask scheduler, with --engine dask")
     w.set_defaults(func=_cmd_sweep)
+    cm = sub.add_parser("compare", help="run tracking-law + velocity-loop combinations on one scenario, ranked",
+                        description="Run each combination TRACKING+LOOP on SCENARIO (and, with --sweep, on the "
+                                    "same draws of a sweep file, through the batch engine); write DIR/ranking.json, "
+                                    "ranking.csv, report.html and figures/, and print the ranking (docs/compare.md).")
+    cm.add_argument("file", metavar="SCENARIO")
+    cm.add_argument("--controllers", required=True, metavar="TRACKING+LOOP,...|all",
+                    help="e.g. kbbc+pid,kbbc+smc; all: every tracking law x every velocity loop")
+    cm.add_argument("--sweep", metavar="SWEEP.toml",
+                    help="also run its draws (runs, seed, parameters) on SCENARIO with every combination")
+    cm.add_argument("--rank-by", metavar="METRIC",
+                    help="a metric key (default max_position_error_late_m), wall_time_s; with --sweep "
+                         "p50_KEY, p95_KEY (default p95_max_position_error_late_m), captured_fraction, "
+                         "diverged_fraction")
+    cm.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of SCENARIO, as ddmr run --set (repeatable)")
+    cm.add_argument("--out", required=True, metavar="DIR", help="results directory, new or empty")
+    _add_force_option(cm, "an earlier results directory DIR (only if it holds nothing but ddmr's files)")
+    cm.set_defaults(func=_cmd_compare)
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")
     sc.add_argument("--markdown", action="store_true", help="print the key reference (docs/scenarios.md) instead")
     sc.set_defaults(func=_cmd_schema)
