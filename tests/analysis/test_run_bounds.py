@@ -92,16 +92,19 @@ def test_a_run_that_does_not_fit_on_the_disk_is_refused(tmp_path, monkeypatch):
         check_run_fits(_scenario("simulation.duration_s=5"), tmp_path / "res")
 
 
-def test_progress_reaches_every_stage_and_changes_no_bit(tmp_path):
-    s = load_scenario(TEMPLATE, ["simulation.duration_s=250", 'simulation.mode="sampled"',
+def test_progress_reaches_every_stage_and_changes_no_bit(tmp_path, monkeypatch):
+    # a report every 1,000 samples instead of 100,000: the same segments, a hundredth of the run
+    from ddmr.sim import engine
+    monkeypatch.setattr(engine, "_PROGRESS_SAMPLES", 1_000)
+    s = load_scenario(TEMPLATE, ["simulation.duration_s=2.5", 'simulation.mode="sampled"',
                                  'output.figures=["path"]'])
     seen = {}
     run_scenario(s, tmp_path / "with", progress=lambda stage, done, total: seen.setdefault(stage, []).append(
         (done, total)))
     run_scenario(s, tmp_path / "without")
     assert list(seen) == ["simulating (samples)", "writing the time series (rows)", "drawing the figures"]
-    assert seen["simulating (samples)"] == [(100_000, 250_001), (200_000, 250_001), (250_001, 250_001)]
-    assert seen["writing the time series (rows)"][-1] == (250_001, 250_001)
+    assert seen["simulating (samples)"] == [(1_000, 2_501), (2_000, 2_501), (2_501, 2_501)]
+    assert seen["writing the time series (rows)"][-1] == (2_501, 2_501)
     assert seen["drawing the figures"] == [(0, 1), (1, 1)]
     for name in ("timeseries.csv", "timeseries.parquet", "metrics.json"):
         assert (tmp_path / "with" / name).read_bytes() == (tmp_path / "without" / name).read_bytes()
