@@ -41,7 +41,7 @@ def _forget_the_loop_afterwards():
     the loaded files and the compiled kernels as they were."""
     from ddmr.control import protocol, user
     from ddmr.sim import kernels
-    saved = [(d, dict(d)) for d in (protocol.REGISTRY, protocol._BY_CONSTS, user._LOADED, kernels._USER)]
+    saved = [(d, dict(d)) for d in (protocol.REGISTRY, protocol._BY_CONSTS, user._LOADED, kernels._COPIES)]
     yield
     for d, before in saved:
         d.clear()
@@ -191,14 +191,15 @@ def test_a_users_kernels_are_cached_per_version_of_their_file(tmp_path, monkeypa
     assert run(_PAPER_RUN, ROOT / "src" / "ddmr" / "scenarios" / "paper_nominal_pid.toml").split()[-1] == "ok"
     # an edit to the loop's file (or another ddmr) is a new version: a cache directory of its own
     from ddmr.control.user import resolve_loop
-    from ddmr.sim.kernels import user_cache_dir
+    from ddmr.control import Backstepping
+    from ddmr.sim.kernels import cache_dir
     monkeypatch.setenv("DDMR_CACHE_DIR", str(tmp_path / "cache"))
     (tmp_path / "loop.py").write_bytes(LOOP_FILE.read_bytes())
     cls = resolve_loop("loop.py:DampedPI", tmp_path)
-    first = user_cache_dir(cls)
-    assert first == user_cache_dir(cls) and first.parent == tmp_path / "cache" / "kernels"
+    first = cache_dir(cls, Backstepping)
+    assert first == cache_dir(cls, Backstepping) and first.parent == tmp_path / "cache" / "kernels"
     (tmp_path / "loop.py").write_text(LOOP_FILE.read_text() + "\n# edited\n")
-    assert user_cache_dir(cls) != first
+    assert cache_dir(cls, Backstepping) != first
 
 
 _PAPER_RUN = """
@@ -216,12 +217,14 @@ def test_ddmrs_own_kernels_are_stamped_with_the_whole_package(tmp_path):
     from ddmr.sim import batch, engine
     for kernel in (engine._run_kernel, batch._lanes_kernel, batch.log_metrics):
         assert kernel._cache._impl.locator.get_source_stamp() == ("ddmr", source_hash())
-    # the hash sees a change in any file, and nothing else
+    # the hash sees a change in any file that can hold compiled code, and nothing else
     for name in ("a.py", "sub/b.py"):
         (tmp_path / name).parent.mkdir(exist_ok=True)
-        (tmp_path / name).write_text("x = 1\n")
+        (tmp_path / name).write_text("from .._jit import jit_inline\nx = 1\n")
+    (tmp_path / "report.py").write_text("import json\n")
     before = source_hash(tmp_path)
     (tmp_path / "notes.txt").write_text("not source")
+    (tmp_path / "report.py").write_text("import json  # no compiled code here\n")
     assert source_hash(tmp_path) == before
-    (tmp_path / "sub" / "b.py").write_text("x = 2\n")
+    (tmp_path / "sub" / "b.py").write_text("from .._jit import jit_inline\nx = 2\n")
     assert source_hash(tmp_path) != before

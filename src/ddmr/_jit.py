@@ -24,14 +24,17 @@ from numba.core.errors import NumbaIRAssumptionWarning
 warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 
 def source_hash(root: Path | None = None) -> bytes:
-    """SHA-256 of every ``.py`` file under ``root`` (default: the ddmr package, hashed once
-    per process), their paths and contents."""
+    """SHA-256 of the ``.py`` files under ``root`` (default: the ddmr package, hashed once per
+    process) that can hold compiled code, those that name ``numba`` or ``_jit``: their paths
+    and contents. (A file of neither, the CLI's or a report's, cannot be inside a kernel.)"""
     if root is None and _HASH:
         return _HASH[0]
     digest = hashlib.sha256()
     base = _PACKAGE if root is None else Path(root)
     for path in sorted(base.rglob("*.py")):
-        digest.update(path.relative_to(base).as_posix().encode() + b"\0" + path.read_bytes())
+        text = path.read_bytes()
+        if b"numba" in text or b"_jit" in text:
+            digest.update(path.relative_to(base).as_posix().encode() + b"\0" + text)
     if root is None:
         _HASH.append(digest.digest())
     return digest.digest()
@@ -48,7 +51,7 @@ def _package_locators() -> None:
     files are compiled into it: an upgrade (or an edit) that changed only a callee's file
     would load stale machine code, silently. Each of numba's file-backed locators gets a
     twin, first in the list, for the functions of ddmr's files: the same cache directory,
-    stamped with :func:`source_hash` instead."""
+    stamped with :func:`source_hash` (of every file that can hold compiled code) instead."""
     from numba.core import caching
 
     impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl

@@ -4,6 +4,7 @@ description, from which validation, the scenario sections and the docs are gener
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from typing import Any
@@ -24,7 +25,13 @@ def param(default: Any = dataclasses.MISSING, *, unit: str = "-", symbol: str = 
 
 def declarations(cls) -> dict[str, dict]:
     """``{field: declaration}`` of a class's :func:`param` fields, in order, each with its
-    ``default`` and its ``type`` (the resolved annotation)."""
+    ``default`` and its ``type`` (the resolved annotation). (Resolved once per class: every
+    parameter object checks its fields with them.)"""
+    return {name: dict(d) for name, d in _declarations(cls).items()}
+
+
+@functools.cache
+def _declarations(cls) -> dict[str, dict]:
     hints = typing.get_type_hints(cls)
     return {f.name: dict(f.metadata["ddmr"], default=f.default, type=hints[f.name])
             for f in dataclasses.fields(cls) if "ddmr" in f.metadata}
@@ -32,7 +39,7 @@ def declarations(cls) -> dict[str, dict]:
 
 def check_params(obj) -> None:
     """``ValueError``/``TypeError`` naming the field and the value for each declared bound."""
-    for name, d in declarations(type(obj)).items():
+    for name, d in _declarations(type(obj)).items():       # (read only: no copies)
         value = getattr(obj, name)
         if d["choices"] is not None:
             if value not in d["choices"]:

@@ -155,14 +155,17 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
                      simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]})
 
     lanes = [spec(t, v, j) for t, v in combos for j in range(MIN_LANE_RUNS)]
-    alone = [spec(t, v, 1) for t, v in combos]
-    for specs, many in ((lanes, MIN_LANE_RUNS), (alone, 1)):
+    # run by run is _run_kernel, the single run's own loop, for any type: two laws suffice
+    # (each other law compiles its own copies of every kernel, tens of seconds in a cold CI)
+    alone = [(t, v) for t, v in combos if t in ("kbbc", "ramsete")]
+    for specs, names in ((lanes, [c for c in combos for _ in range(MIN_LANE_RUNS)]),
+                         ([spec(t, v, 1) for t, v in alone], alone)):
         batch = simulate_batch(specs)
         for i, s in enumerate(specs):
             ok, want = _single_metrics(s)
-            assert ok and batch["ok"][i], combos[i // many]
+            assert ok and batch["ok"][i], names[i]
             got = np.array([batch[key][i] for key in METRIC_KEYS])
-            assert np.array_equal(got, want, equal_nan=True), combos[i // many]
+            assert np.array_equal(got, want, equal_nan=True), names[i]
     # and the laws do differ: the same draw under each law gives other numbers
     first = {t: simulate_batch([spec(t, "smc", 1)])["e_y_iae"][0] for t in TRACKING_REGISTRY}
     assert len(set(first.values())) == len(first)

@@ -239,6 +239,35 @@ def _combo_problems(problems: dict[str, list[str]]) -> list[str]:
     return list(dict.fromkeys(out))
 
 
+def _user_section(raw: dict, base_dir: Path) -> str | None:
+    """The key of the section of the file's own velocity loop where that is a user's
+    ``FILE.py:CLASS`` (its class's ``name``), else None."""
+    from ..control.user import resolve_loop
+    spec = (raw.get("controller") or {}).get("velocity_loop") if isinstance(raw.get("controller"), dict) else None
+    if not (isinstance(spec, str) and ":" in spec):
+        return None
+    try:
+        return resolve_loop(spec, base_dir).name
+    except ValueError:
+        return None                     # the file's own problem: its validation reports it
+
+
+def _without(doc: dict, section: str | None, loop: str, base_dir: Path) -> dict:
+    """``doc`` without the file's own user loop's ``section`` when another loop runs (a
+    scenario may hold only the running user loop's section)."""
+    from ..control.user import resolve_loop
+    c = doc.get("controller")
+    if section is None or not isinstance(c, dict) or section not in c:
+        return doc
+    if ":" in loop:
+        try:
+            if resolve_loop(loop, base_dir).name == section:
+                return doc
+        except ValueError:
+            return doc
+    return {**doc, "controller": {k: v for k, v in c.items() if k != section}}
+
+
 def plan(scenario_path, controllers: str, *, overrides=(), sweep_path=None, rank_by: str | None = None) -> Plan:
     """Check everything ``ddmr compare`` is given: the combinations, --rank-by, the scenario
     with each combination, the sweep file, its bounds, keys and base. Raises
@@ -249,11 +278,12 @@ def plan(scenario_path, controllers: str, *, overrides=(), sweep_path=None, rank
     path = Path(scenario_path)
     overrides = list(overrides)
     raw = read_toml(path)
+    own_section = _user_section(raw, path.parent)
     combos, problems = [], {}
     for track, loop in pairs:
         extra = combination_overrides(track, loop)
         try:            # the --set overrides with the combination's: the file's own controller does not run
-            doc = apply_overrides(raw, overrides + extra)
+            doc = _without(apply_overrides(raw, overrides + extra), own_section, loop, path.parent)
             scenario, spec = validate_and_build(doc, source=str(path), base_dir=path.parent)
         except ScenarioError as exc:
             problems[combination_id(track, loop)] = exc.problems

@@ -167,9 +167,11 @@ class Family:
     of ddmr's own members that their shared kernel branches on, and the generated dispatch
     on the type of the kernel constants."""
 
-    def __init__(self, what: str, base: type, functions: tuple[str, ...], builtin_type, one_type):
+    def __init__(self, what: str, base: type, functions: tuple[str, ...], builtin_type, one_type, *,
+                 union: bool = True):
         self.what, self.base, self.functions = what, base, functions
         self.Builtin, self.One = builtin_type, one_type
+        self.union = union
         self.registry: dict[str, type] = {}
         self.by_consts: dict[type, type] = {}
         self.builtin: list[type] = []
@@ -235,7 +237,7 @@ class Family:
         for ddmr's own, the :attr:`Builtin` union holding them."""
         k = part.kernel_consts(nominal)
         cls = type(part)
-        if cls not in self.builtin:
+        if cls not in self.builtin or not self.union:
             return self.One(0, k)
         offsets = self._layout()
         values = [0.0] * self._union["size"]
@@ -286,7 +288,12 @@ class Family:
 
 
 LOOPS = Family("velocity loop", VelocityLoop, ("law", "init"), BuiltinLoops, OneLoop)
-TRACKING = Family("tracking law", TrackingLaw, ("law",), BuiltinLaws, OneLaw)
+# Each tracking law is a type of its own to the kernels, not a branch of one union: inlined
+# into the SIMD lanes, a branch over four laws had LLVM compute all four in every lane
+# (a 10,000-run batch 1.5x slower, a cold compile 2-3x longer). The kernels for KBBC are
+# ddmr's cached ones; another law gets cached copies the first time it runs
+# (:mod:`ddmr.sim.kernels`).
+TRACKING = Family("tracking law", TrackingLaw, ("law",), BuiltinLaws, OneLaw, union=False)
 FAMILIES = (LOOPS, TRACKING)
 
 #: ``{name: class}`` of the velocity loops, ddmr's own first, in their kernel order

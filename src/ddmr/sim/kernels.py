@@ -1,12 +1,13 @@
-"""The compiled kernels for a velocity loop: numba's cached ones for the loops that ship with
-ddmr, copies specialised on a user's loop for theirs (see :func:`ddmr._jit.copies`).
+"""The compiled kernels for a controller: numba's cached ones for ddmr's velocity loops under
+KBBC, copies specialised on the controller's type for another tracking law or a user's
+loop (see :func:`ddmr._jit.copies`).
 
 Every compiled function that takes a controller's constants must be called through here:
 a user's loop type in the index of ddmr's own cache would make that index unreadable to
 every process that has not imported the user's file.
 
-A user's copies are cached in ``DDMR_CACHE_DIR`` (default ``~/.cache/ddmr``, or under
-``XDG_CACHE_HOME``), in a directory named by a hash of the loop's file and of ddmr's own
+The copies are cached in ``DDMR_CACHE_DIR`` (default ``~/.cache/ddmr``, or under
+``XDG_CACHE_HOME``), in a directory named by a hash of a user's loop file and of ddmr's own
 source: an edit to either compiles afresh, an unchanged pair loads in a fraction of a
 second. (A helper module that the loop's file imports is not part of the hash: after
 editing one, delete that directory.) Where no cache directory can be written, the copies
@@ -26,6 +27,13 @@ _ROOTS = {"engine": ("_run_kernel", "_run_segment"), "batch": ("_batch_kernel", 
 
 
 def _specialised() -> dict:
+    """The dispatchers the kernels of every controller are made of (:func:`_reach`), once."""
+    if not _ROOTS_REACH:
+        _ROOTS_REACH.update(_reach())
+    return dict(_ROOTS_REACH)
+
+
+def _reach() -> dict:
     """``{name: dispatcher}``: the roots and every compiled function of ddmr that they reach
     (by the global names in their code), so that a user's copies call only each other. A
     function left out would be compiled for the user's type as ddmr's own, and its index
@@ -54,26 +62,37 @@ def _specialised() -> dict:
 
 def kernels(cc) -> dict:
     """``{name: dispatcher}`` of the engine's and the batch engine's kernels for the
-    controller constants ``cc`` (:class:`ddmr.control.tracking.ControllerConsts`: their
-    type is what counts): ddmr's own where its velocity loop and tracking law are ddmr's,
-    else copies for the user's parts."""
-    from ..control.protocol import loop_of, tracking_of
-    parts = (loop_of(cc.loop), tracking_of(cc.track))
-    if all(getattr(c, "builtin", False) for c in parts):
+    controller constants ``cc`` (:class:`ddmr.control.tracking.ControllerConsts`; their
+    numba type is what counts): ddmr's own for its default type (ddmr's velocity loops,
+    which share one type, under KBBC), else copies specialised on that type, cached apart
+    (:func:`cache_dir`)."""
+    from ..control.protocol import OneLoop, loop_of, tracking_of
+    from . import batch
+    # the classes that make the type (every leaf a float, but for the kinds): cheap to key on
+    key = (type(cc.loop), type(cc.loop.consts) if isinstance(cc.loop, OneLoop) else None, type(cc.track.consts))
+    if key == _key_of(batch._CC0):
         return _specialised()
-    if parts not in _USER:
+    if key not in _COPIES:
         from .._jit import copies
         from .._layout import kind_leaves, strided_reader
-        from .batch import LANES
-        reader = strided_reader(cc, LANES, given=kind_leaves(cc), name="read_cc")
-        _USER[parts] = copies(_specialised(), overrides={"_CC0": cc, "_read_cc": reader},
-                              cache_dir=user_cache_dir(*parts))
-    return _USER[parts]
+        reader = strided_reader(cc, batch.LANES, given=kind_leaves(cc), name="read_cc")
+        _COPIES[key] = copies(_specialised(), overrides={"_CC0": cc, "_read_cc": reader},
+                              cache_dir=cache_dir(loop_of(cc.loop), tracking_of(cc.track)))
+    return _COPIES[key]
 
 
-def user_cache_dir(*parts) -> Path | None:
-    """The cache directory of the kernels for a user's velocity loop (and tracking law),
-    ``parts`` their classes (created), or None where none can be written."""
+def _key_of(cc0):
+    if not _DEFAULT:
+        from ..control.protocol import OneLoop
+        _DEFAULT.append((type(cc0.loop), type(cc0.loop.consts) if isinstance(cc0.loop, OneLoop) else None,
+                         type(cc0.track.consts)))
+    return _DEFAULT[0]
+
+
+def cache_dir(*parts) -> Path | None:
+    """The cache directory of the kernels for the velocity loop and tracking law ``parts``
+    (their classes), created; None where none can be written or a user's part has no
+    readable source file."""
     import numba
 
     root = os.environ.get("DDMR_CACHE_DIR") or Path(
@@ -89,7 +108,8 @@ def user_cache_dir(*parts) -> Path | None:
     digest.update(f"{[c.__qualname__ for c in parts]} numba {numba.__version__}".encode())
     from .._jit import source_hash
     digest.update(source_hash())
-    where = Path(root) / "kernels" / f"{Path(inspect.getfile(users[0])).stem}-{digest.hexdigest()[:16]}"
+    stem = Path(inspect.getfile(users[0])).stem if users else "ddmr-" + "-".join(c.name for c in parts)
+    where = Path(root) / "kernels" / f"{stem}-{digest.hexdigest()[:16]}"
     try:
         where.mkdir(parents=True, exist_ok=True)
         probe = where / ".writable"
@@ -99,4 +119,6 @@ def user_cache_dir(*parts) -> Path | None:
     return where
 
 
-_USER: dict = {}
+_COPIES: dict = {}
+_ROOTS_REACH: dict = {}
+_DEFAULT: list = []
