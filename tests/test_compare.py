@@ -223,3 +223,15 @@ def test_the_same_sweep_draws_for_every_combination(tmp_path):
     with open(out / "ranking.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [float(r["p95_max_position_error_late_m"]) for r in rows] == p95
+
+
+def test_a_scenario_of_a_users_loop_compares_it_with_ddmrs(tmp_path):
+    # the shipped example holds [controller.damped_pi], which a scenario may hold only while
+    # that loop runs: compare leaves it out of the other combinations
+    example = Path(__file__).resolve().parents[1] / "examples" / "extending" / "scenario.toml"
+    out = tmp_path / "user"
+    assert _compare(out, controllers="kbbc+smc,kbbc+damped_pi.py:DampedPI", scenario=example,
+                    overrides=["simulation.duration_s=2", "metrics.late_after_s=1"]) == 0
+    doc = json.loads((out / "ranking.json").read_text())
+    assert sorted(r["velocity_loop"] for r in doc["records"]) == ["damped_pi.py:DampedPI", "smc"]
+    assert all(r["ok"] for r in doc["records"])

@@ -188,7 +188,13 @@ def test_a_users_kernels_are_cached_per_version_of_their_file(tmp_path, monkeypa
         assert int(run(_CACHED_RUN, SCENARIO).split()[-1]) == 1
     # and a process that has not imported the user's file still reads ddmr's own cache (a
     # kernel compiled for the user's type into it would make its index unreadable here)
-    assert run(_PAPER_RUN, ROOT / "src" / "ddmr" / "scenarios" / "paper_nominal_pid.toml").split()[-1] == "ok"
+    # ... and loads ddmr's own kernels from it (compiled by this test session before, or by
+    # its first run here): a type numba cannot pickle by name would miss every time
+    paper = ROOT / "src" / "ddmr" / "scenarios" / "paper_nominal_pid.toml"
+    status, hits = run(_PAPER_RUN, paper).split()[-2:]
+    if hits == "0":
+        status, hits = run(_PAPER_RUN, paper).split()[-2:]
+    assert status == "ok" and int(hits) >= 1
     # an edit to the loop's file (or another ddmr) is a new version: a cache directory of its own
     from ddmr.control.user import resolve_loop
     from ddmr.control import Backstepping
@@ -205,7 +211,9 @@ def test_a_users_kernels_are_cached_per_version_of_their_file(tmp_path, monkeypa
 _PAPER_RUN = """
 import sys
 from ddmr.scenario import build, load_scenario
-print("ok" if build(load_scenario(sys.argv[1])).simulate().ok else "failed")
+from ddmr.sim import engine
+ok = build(load_scenario(sys.argv[1])).simulate().ok
+print("ok" if ok else "failed", sum(engine._run_segment.stats.cache_hits.values()))
 """
 
 

@@ -90,3 +90,11 @@ def test_a_scenarios_file_and_class_are_one_line_errors(tmp_path, source, spec, 
     with pytest.raises(ValueError, match=message) as err:
         resolve_loop(spec, tmp_path)
     assert "\n" not in str(err.value) and spec in str(err.value)
+
+
+def test_every_parts_consts_is_importable_by_name():
+    # numba's cache pickles the kernels' argument types: a Consts it cannot find by name is
+    # pickled by value, a new class at each load that never matches the cached key
+    import pickle
+    for cls in [*protocol.REGISTRY.values(), *protocol.TRACKING_REGISTRY.values()]:
+        assert pickle.loads(pickle.dumps(cls.Consts)) is cls.Consts, cls

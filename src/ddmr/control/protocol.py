@@ -205,7 +205,10 @@ class Family:
             if not fields:
                 raise TypeError(f"{where}: needs numeric parameters or a `Consts` NamedTuple")
             consts = NamedTuple(f"{cls.__name__}Consts", [(f, float) for f in fields])
-            consts.__module__ = cls.__module__
+            # importable as CLASS.Consts: numba's cache pickles the kernels' argument types,
+            # and a class it cannot find by name is pickled by value, a new class at each
+            # load that never matches (every process then compiled afresh)
+            consts.__module__, consts.__qualname__ = cls.__module__, f"{cls.__qualname__}.Consts"
             cls.Consts = consts
         self.registry[name] = cls
         self.by_consts[cls.Consts] = cls

@@ -36,7 +36,7 @@ from ..control.backstepping import tracking_errors
 from .engine import (_LOG_LABELS, COLUMN, _diverged, _phase_consts, _run_kernel, draw_noise, reference_grid,
                      run_inputs, sample_step)
 from .integrators import get_integrator
-from .kernels import kernels
+from .kernels import kernel_key, kernels
 from .streaming import (METRIC_KEYS, N_ACC, _metrics_add, _metrics_finish, _metrics_reset,  # noqa: F401
                         position_error, series_metrics)
 from .windows import MetricSettings
@@ -390,11 +390,12 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     cpr, delay = int(d0.encoder_counts_per_rev or 0), min(int(d0.delay_samples), n_steps + 1)
     every = max(trace_every, 1)
     per_run = np.ones(n, dtype=np.bool_)
-    parts = [(type(r.cc.loop), r.cc.loop[0], type(r.cc.track), r.cc.track[0]) for r in runs]
-    for key in dict.fromkeys(parts):                # one velocity loop and tracking law per kernel call
+    # one kernel call per type of controller constants and kinds (the loop of ddmr's that runs)
+    parts = [(kernel_key(r.cc), r.cc.loop[0], r.cc.track[0]) for r in runs]
+    for key in dict.fromkeys(parts):
         run_idx = np.array([i for i, c in enumerate(parts) if c == key])
         k = kernels(runs[run_idx[0]].cc)
-        kind, tkind = int(key[1]), int(key[3])
+        kind, tkind = int(key[1]), int(key[2])
         per_run = np.ones(run_idx.size, dtype=np.bool_)
         if kw["mode"] == "sampled" and kw["integrator"] == "rk4" and run_idx.size >= MIN_LANE_RUNS:
             per_run[:] = False                      # (fewer runs than pay for a group's lanes: run by run)

@@ -66,11 +66,10 @@ def kernels(cc) -> dict:
     numba type is what counts): ddmr's own for its default type (ddmr's velocity loops,
     which share one type, under KBBC), else copies specialised on that type, cached apart
     (:func:`cache_dir`)."""
-    from ..control.protocol import OneLoop, loop_of, tracking_of
+    from ..control.protocol import loop_of, tracking_of
     from . import batch
-    # the classes that make the type (every leaf a float, but for the kinds): cheap to key on
-    key = (type(cc.loop), type(cc.loop.consts) if isinstance(cc.loop, OneLoop) else None, type(cc.track.consts))
-    if key == _key_of(batch._CC0):
+    key = kernel_key(cc)
+    if key == kernel_key(batch._CC0):
         return _specialised()
     if key not in _COPIES:
         from .._jit import copies
@@ -81,12 +80,12 @@ def kernels(cc) -> dict:
     return _COPIES[key]
 
 
-def _key_of(cc0):
-    if not _DEFAULT:
-        from ..control.protocol import OneLoop
-        _DEFAULT.append((type(cc0.loop), type(cc0.loop.consts) if isinstance(cc0.loop, OneLoop) else None,
-                         type(cc0.track.consts)))
-    return _DEFAULT[0]
+def kernel_key(cc) -> tuple:
+    """What the kernels for ``cc`` are specialised on: the classes that make its numba type
+    (every leaf a float but the kinds), cheap to compute. Runs of one key can share a call of
+    one kernel; their kinds (which of ddmr's loops runs) may still differ."""
+    from ..control.protocol import OneLoop
+    return (type(cc.loop), type(cc.loop.consts) if isinstance(cc.loop, OneLoop) else None, type(cc.track.consts))
 
 
 def cache_dir(*parts) -> Path | None:
@@ -121,4 +120,3 @@ def cache_dir(*parts) -> Path | None:
 
 _COPIES: dict = {}
 _ROOTS_REACH: dict = {}
-_DEFAULT: list = []
