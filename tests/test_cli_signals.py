@@ -85,3 +85,19 @@ def test_an_interrupt_that_python_wrapped_is_still_an_interrupt(monkeypatch, cap
         else:
             assert cli.main([]) == status
             assert capsys.readouterr().err == "ddmr: interrupted\n"
+
+
+def test_an_interrupt_in_a_callback_is_delivered_again(monkeypatch, capsys):
+    # numba's compiler calls back into Python through ctypes; a Ctrl-C there cannot be
+    # raised, Python prints "Exception ignored ... Traceback" and goes on (CI saw it at 1.5 s)
+    import signal
+    from types import SimpleNamespace
+
+    from ddmr import cli
+    sent = []
+    monkeypatch.setattr(signal, "raise_signal", sent.append)
+    cli._interrupt_again(SimpleNamespace(exc_value=KeyboardInterrupt(), exc_type=KeyboardInterrupt))
+    assert sent == [signal.SIGINT] and capsys.readouterr().err == ""
+    seen = []
+    cli._interrupt_again(SimpleNamespace(exc_value=ValueError("x")), _default=seen.append)
+    assert len(seen) == 1 and sent == [signal.SIGINT]

@@ -595,6 +595,7 @@ def main(argv: list[str] | None = None) -> int:
     stdout (``ddmr ... | head``) 141, as a shell reports SIGPIPE; an I/O error names its
     file. ``DDMR_DEBUG=1`` shows the traceback of an unexpected error instead.
     """
+    sys.unraisablehook = _interrupt_again
     try:
         from .analysis.outputs import OutputError
         try:
@@ -633,6 +634,17 @@ def main(argv: list[str] | None = None) -> int:
             print("ddmr: interrupted", file=sys.stderr)
             return 130
         raise
+
+
+def _interrupt_again(unraisable, _default=sys.unraisablehook) -> None:
+    """A Ctrl-C that lands in a callback Python cannot raise from (numba's compiler calls
+    back into Python through ctypes) is printed as "Exception ignored" with a traceback,
+    and the command goes on. Deliver it again instead, where Python can raise it."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt):
+        import signal
+        signal.raise_signal(signal.SIGINT)
+        return
+    _default(unraisable)
 
 
 def _interrupted(exc: BaseException) -> bool:
