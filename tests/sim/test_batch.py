@@ -146,7 +146,8 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
     # kinds of both parts given to the lanes), and one run of each run by run
     from ddmr.control import REGISTRY, TRACKING_REGISTRY
     from ddmr.sim.batch import MIN_LANE_RUNS
-    combos = [(t, v) for t in TRACKING_REGISTRY for v in REGISTRY if REGISTRY[v].builtin]
+    compiled = [t for t, cls in TRACKING_REGISTRY.items() if not cls.single_run_only]
+    combos = [(t, v) for t in compiled for v in REGISTRY if REGISTRY[v].builtin]
     assert len(combos) >= 12
 
     def spec(t, v, j):
@@ -167,8 +168,12 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
             got = np.array([batch[key][i] for key in METRIC_KEYS])
             assert np.array_equal(got, want, equal_nan=True), names[i]
     # and the laws do differ: the same draw under each law gives other numbers
-    first = {t: simulate_batch([spec(t, "smc", 1)])["e_y_iae"][0] for t in TRACKING_REGISTRY}
+    first = {t: simulate_batch([spec(t, "smc", 1)])["e_y_iae"][0] for t in compiled}
     assert len(set(first.values())) == len(first)
+    # a law that plans in Python (NMPC) is refused, in one line that says where it runs
+    for t in set(TRACKING_REGISTRY) - set(compiled):
+        with pytest.raises(ValueError, match=f"run 1: tracking '{t}' runs only in the single-run engine"):
+            simulate_batch([spec("kbbc", "smc", 1), spec(t, "smc", 1)])
 
 
 def test_a_chaotic_run_is_its_single_run_in_both_batch_paths():

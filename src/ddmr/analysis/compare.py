@@ -201,6 +201,12 @@ class Combination:
     resolved: dict | None = None          # that, every default filled in: the sweep's base (with --sweep)
 
     @property
+    def sweeps(self) -> bool:
+        """Whether its tracking law runs in the batch engine (NMPC runs only in the single-run one)."""
+        from ..control.protocol import get_tracking
+        return not get_tracking(self.track).single_run_only
+
+    @property
     def id(self) -> str:
         return combination_id(self.track, self.loop)
 
@@ -342,13 +348,17 @@ def _plan_sweep(sweep_path: Path, scenario_path: Path, combos: list[Combination]
     quick = budget.quick_problems(sweep)
     if quick:
         raise ScenarioError([f"{source}: {p}" for p in quick])
-    for c in combos:
+    swept = [c for c in combos if c.sweeps]
+    if not swept:
+        raise CompareError(f"--sweep {source}: every combination runs only in the single-run engine "
+                           f"({', '.join(sorted({c.track for c in combos}))}): leave out --sweep")
+    for c in swept:
         c.resolved = resolve_base(c.doc, source=str(scenario_path), base_dir=scenario_path.parent)
-    est = budget.estimate(sweep, combos[0].resolved, chunk_size=CHUNK_SIZE)
+    est = budget.estimate(sweep, swept[0].resolved, chunk_size=CHUNK_SIZE)
     if est.memory_bytes > budget.MAX_MEMORY_BYTES:
         raise ScenarioError([f"{source}: {p}" for p in budget.problems(est)[:1]])
     columns = draw_columns(sweep)
-    for c in combos:
+    for c in swept:
         check_keys(sweep, c.resolved, columns, source=source)
     return SweepPlan(source, sweep, columns, est)
 
@@ -388,7 +398,7 @@ def _single(c: Combination):
     """The combination's single run: its record (metrics, status, warnings, wall time) and drawing."""
     from ..scenario.checks import run_warnings
     from .metrics import MetricSettings, run_metrics
-    from .run import divergence_reason
+    from .run import divergence_reason, planner_warnings
     spec = c.spec
     period = spec.sim_kwargs["control_period_s"]
     # compile (or load from the cache) the kernels first, so that the wall time is the run's own
@@ -398,14 +408,14 @@ def _single(c: Combination):
     wall = time.perf_counter() - wall
     # as `ddmr run` (ddmr.analysis.run.write_run): the same functions on the same run
     metrics = run_metrics(result, MetricSettings(**c.scenario.metrics.model_dump())) if len(result.t_s) > 1 else {}
-    warnings = run_warnings(c.scenario, metrics, diverged=not result.ok)
+    warnings = run_warnings(c.scenario, metrics, diverged=not result.ok) + planner_warnings(result)
     reason = None if result.ok else divergence_reason(result)
     record = dict(controller=c.id, tracking=c.track, velocity_loop=c.loop, overrides=c.overrides,
                   status="ok" if result.ok else "diverged", ok=bool(result.ok), reason=reason,
                   diverged_at_s=None if result.ok else float(result.diverged_at_s), wall_time_s=wall,
                   samples=int(len(result.t_s)),
                   substeps_used=int(result.meta["substeps"]), warnings=warnings,
-                  metrics={k: metrics.get(k) for k in METRIC_KEYS})
+                  metrics={k: metrics.get(k) for k in METRIC_KEYS}, planner=result.meta.get("planner"))
     meta = dict(status=record["status"], reason=reason, warnings=warnings, substeps_used=record["substeps_used"])
     return record, _drawn(result, c.id, c.scenario, meta, metrics)
 
@@ -461,7 +471,7 @@ def run_compare(p: Plan, out, *, force: bool = False, progress=None) -> Outcome:
                 done[0] += k
                 tick("sweep runs", done[0], total)
             for record, c, loop in zip(records, p.combos, p.sweep.sweep.controllers):
-                record["sweep"] = _sweep(c, p.sweep, loop, runs_done)
+                record["sweep"] = _sweep(c, p.sweep, loop, runs_done) if c.sweeps else None
         ranked = rank(records, p.rank_by)
         outcome = Outcome(ranked, runs, target, p.rank_by, p)
         tmp = target.tmp
@@ -482,6 +492,8 @@ def _check_draws(p: Plan) -> None:
     from ..sweep.run import check_draws
     problems = {}
     for c, loop in zip(p.combos, p.sweep.sweep.controllers):
+        if not c.sweeps:
+            continue
         try:
             check_draws(p.sweep.sweep.model_copy(update={"controllers": [loop]}), c.resolved, p.sweep.columns,
                         source=p.sweep.path, parallel=True)
@@ -511,7 +523,7 @@ def ranking_document(o: Outcome) -> dict:
     """``ranking.json``: what was compared, how it is ranked, and the records, best first."""
     return dict(ddmr_version=__version__, compared=_description(o.plan), rank_by=o.rank_by,
                 rank_by_unit=rank_unit(o.rank_by), order=ranked_by_text(o),
-                controllers=[r["controller"] for r in o.records], records=o.records)
+                controllers=[r["controller"] for r in o.records], notes=notes(o), records=o.records)
 
 
 def csv_columns(sweep: bool) -> list[str]:
@@ -542,8 +554,8 @@ def write_csv(path: Path, records: list[dict], *, sweep: bool) -> None:
             row = {**r["metrics"], **{k: r[k] for k in ("rank", "controller", "tracking", "velocity_loop",
                                                           "status", "wall_time_s", "reason")},
                    "warnings": " | ".join(r["warnings"])}
-            if sweep:
-                s = r["sweep"]
+            s = r.get("sweep")
+            if s is not None:
                 row.update(sweep_runs=s["runs"], captured_fraction=s["captured_fraction"],
                            diverged_fraction=s["diverged_fraction"], sweep_wall_time_s=s["wall_time_s"],
                            sweep_wall_time_per_run_s=s["wall_time_per_run_s"])
@@ -553,11 +565,17 @@ def write_csv(path: Path, records: list[dict], *, sweep: bool) -> None:
 
 def notes(o: Outcome) -> list[str]:
     """What the command says about the ranking besides the runs' warnings, one line each."""
+    out = []
+    if o.plan.sweep is not None:
+        single = [c.id for c in o.plan.combos if not c.sweeps]
+        if single:
+            out.append(f"{', '.join(single)}: {'runs' if len(single) == 1 else 'run'} only in the single-run engine, "
+                       "so without the sweep (its statistics are blank; ranked after those with a value)")
     values = [rank_value(r, o.rank_by) for r in o.records]
     if len(values) > 1 and all(v is None or not math.isfinite(v) for v in values):
-        return [f"no combination has a value of {o.rank_by} (e.g. no run captured the path, or had "
-                "that payload landing): the ranking keeps the order given, diverged runs last"]
-    return []
+        out.append(f"no combination has a value of {o.rank_by} (e.g. no run captured the path, or had "
+                   "that payload landing): the ranking keeps the order given, diverged runs last")
+    return out
 
 
 # ---------------------------------------------------------------------------- the table
@@ -577,11 +595,11 @@ def table_columns(o: Outcome) -> list[tuple[str, object]]:
         cols.append((f"{o.rank_by} [{rank_unit(o.rank_by)}] (ranked)",
                      lambda r: _g(rank_value(r, o.rank_by))))
     if o.plan.sweep is not None:
-        cols += [("captured", lambda r: _g(r["sweep"]["captured_fraction"], ".3f")),
-                 ("diverged", lambda r: _g(r["sweep"]["diverged_fraction"], ".3f")),
+        cols += [("captured", lambda r: _g((r["sweep"] or {}).get("captured_fraction"), ".3f")),
+                 ("diverged", lambda r: _g((r["sweep"] or {}).get("diverged_fraction"), ".3f")),
                  (f"p50 max err after {late:g} s [m]", lambda r: _g(rank_value(r, f"p50_{DEFAULT_RANK_BY}"))),
                  ("p95 [m]", lambda r: _g(rank_value(r, f"p95_{DEFAULT_RANK_BY}"))),
-                 ("per run [ms]", lambda r: _g(1e3 * r["sweep"]["wall_time_per_run_s"], ".3g"))]
+                 ("per run [ms]", lambda r: _g(r["sweep"] and 1e3 * r["sweep"]["wall_time_per_run_s"], ".3g"))]
     cols += [(f"{'single run: ' if o.plan.sweep else ''}max err after {late:g} s [m]",
               lambda r: _g(r["metrics"]["max_position_error_late_m"])),
              ("capture [s]", lambda r: _g(r["metrics"]["capture_time_s"]))]
@@ -878,6 +896,7 @@ def build_html(o: Outcome, *, figures=()) -> str:
                      "the batch engine; p50/p95 over the runs whose metric exists (a diverged run has none)</p>")
     parts += ["<h2>Ranking</h2>", f"<p class='meta'>{_esc(ranked_by_text(o))}; – : none (never captured, "
               "a diverged run, or an empty window); run [s]: the single run's wall time</p>", _ranking_html(o)]
+    parts += [f"<p class='note'>{_esc(n)}</p>" for n in notes(o)]
     warned = [(r["controller"], w) for r in o.records for w in r["warnings"]]
     if warned:
         parts.append("<h2>Warnings</h2><ul class='warnings'>"

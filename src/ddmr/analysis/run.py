@@ -208,6 +208,9 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
                 warnings=run_warnings(scenario, metrics, diverged=not result.ok))
     if result.meta.get("backend") is not None:         # a plant stepped in Python (MuJoCo): how far it slipped
         meta["backend"] = dict(result.meta["backend"])
+    if result.meta.get("planner") is not None:          # a tracking law solved in Python (NMPC): its solves
+        meta["planner"] = dict(result.meta["planner"])
+        meta["warnings"] += planner_warnings(result)
     tmp = Path(directory)
     (tmp / "scenario.toml").write_text(resolved_toml(scenario))
     files = ["scenario.toml"]
@@ -228,6 +231,15 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     return metrics, meta
 
 
+def planner_warnings(result: SimResult) -> list[str]:
+    """The warning of a run whose planner (NMPC) failed to solve at some of its samples."""
+    p = result.meta.get("planner")
+    if p is None or not p["failures"]:
+        return []
+    return [f"{p['failures']} of {p['solves']} NMPC solves did not converge (the last plan was kept, shifted): "
+            "raise controller.nmpc.max_iterations, or loosen its limits"]
+
+
 def summary_table(metrics: dict, meta: dict) -> str:
     windows = meta.get("metric_settings") or {"late_after_s": 10.0, "capture_radius_m": 0.05}
     keys = [("e_x_rms", "e_x rms [m]"), ("e_y_rms", "e_y rms [m]"), ("e_theta_rms", "e_theta rms [rad]"),
@@ -245,4 +257,10 @@ def summary_table(metrics: dict, meta: dict) -> str:
     if meta.get("substeps_used") is not None:
         how = " (auto)" if meta.get("substeps") == "auto" else ""
         lines.append(f"{'integrator steps per control period'.ljust(width)}  {meta['substeps_used']}{how}")
+    if meta.get("planner") is not None:
+        p = meta["planner"]
+        lines.append(f"{'NMPC solve time, mean / p95 / max [ms]'.ljust(width)}  {1e3 * p['solve_time_mean_s']:.3g} / "
+                     f"{1e3 * p['solve_time_p95_s']:.3g} / {1e3 * p['solve_time_max_s']:.3g} "
+                     f"({p['solves']} solves at {p['rate_hz']:g} Hz, {p['iterations_mean']:.3g} iterations, "
+                     f"{p['failures']} failed)")
     return "\n".join(lines)

@@ -15,12 +15,13 @@ from .backstepping import Backstepping
 from .ramsete import Ramsete
 from .ltv_lqr import LTVLQR
 from .pure_pursuit import PurePursuit
+from .nmpc import NonlinearMPC
 from .gains import GAIN_SETS, LOOPS, make_controller
 from .protocol import (N_LOOP_STATE, REGISTRY, TRACKING_REGISTRY, TrackingLaw, VelocityLoop, get_loop,
                        get_tracking, param, register, register_tracking)
 from .tracking import INFO_LABELS, TrackingController
 
-__all__ = ["GAIN_SETS", "INFO_LABELS", "LOOPS", "LTVLQR", "N_LOOP_STATE", "REGISTRY", "TRACKING_REGISTRY",
+__all__ = ["GAIN_SETS", "INFO_LABELS", "LOOPS", "LTVLQR", "N_LOOP_STATE", "NonlinearMPC", "REGISTRY", "TRACKING_REGISTRY",
            "Backstepping", "ComputedTorqueVelocity", "PIDGains", "PIDVelocity", "PurePursuit", "Ramsete",
            "SlidingModeVelocity",
            "SuperTwistingVelocity", "TrackingController", "TrackingLaw", "VelocityLoop", "get_loop",

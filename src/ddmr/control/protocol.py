@@ -115,10 +115,28 @@ class TrackingLaw(_Part):
 
     #: its scenario section, ``[controller.SECTION]`` (default: its name)
     section: ClassVar[str] = ""
+    #: True for a law that runs only in the single-run engine (one with a :meth:`planner`)
+    single_run_only: ClassVar[bool] = False
 
     @classmethod
     def section_key(cls) -> str:
         return cls.section or cls.name
+
+    def timing_problem(self, period_s: float) -> str | None:
+        """What is wrong with this law at the control period ``period_s`` [s], as ``"FIELD:
+        message"`` (``None``: nothing)."""
+        return None
+
+    def planner(self, nominal, trajectory, period_s: float, n_steps: int):
+        """``None``, or for a law that plans in Python at its own rate (NMPC) the planner of one
+        run of ``n_steps`` control periods of ``period_s`` [s] on ``trajectory``, which the
+        single-run engine calls between its compiled segments (``every``: samples between two
+        calls; ``columns``: the names of the extra columns of the reference it writes, after
+        the seven of :data:`ddmr.trajectory.base.REF_LABELS`; ``fill(k, pose, velocity, ref,
+        ref_step, period_s)``: plan from the measured pose and write the plan into them;
+        ``stats()``: a dict for the run's metadata). Such a law runs only in the single-run
+        engine (:attr:`single_run_only`)."""
+        return None
 
 
 def _numeric(t) -> bool:

@@ -124,6 +124,13 @@ def build(s: Scenario) -> RunSpec:
             problems.insert(0, f"simulation.control_period_s: {sim.control_period_s} s exceeds the controller's "
                                f"smallest filter time constant {limit:g} s ({key}{unset}); a sampled filter is "
                                f"then unstable: lower simulation.control_period_s or raise {key}")
+    law = controller.kinematic
+    timing = law.timing_problem(sim.control_period_s)
+    if timing is not None:
+        problems.append(f"controller.{law.section_key()}.{timing}")
+    if law.single_run_only and s.plant.model == "mujoco":
+        problems.append(f"controller.tracking: {law.name!r} plans in Python between the compiled segments and "
+                        "cannot drive a MuJoCo plant: set plant.model = \"reduced\" or choose another tracking law")
     if problems:
         from .load import ScenarioError
         raise ScenarioError(problems)

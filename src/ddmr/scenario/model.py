@@ -208,7 +208,7 @@ def _annotation(d: dict):
         base = Flag
     elif t in (float, int):
         bounds = {k: d[k] for k in ("gt", "ge", "le") if d.get(k) is not None}
-        base = Annotated[float, Strict(), Field(**bounds)]
+        base = Annotated[t, Strict(), Field(**bounds)]
     else:
         base = t
     return base | None if optional or d["default"] is None else base
@@ -268,8 +268,8 @@ class _ControllerBase(Section):
         "NAME its class's `name`; docs/extending.md)"))
     tracking: str = Field("kbbc", description=(
         "which tracking law turns the pose error into (v_c, omega_c): kbbc (kinematic backstepping, the paper's; "
-        "its gains in [controller.kinematic]), ramsete, ltv_lqr, pure_pursuit (each in [controller.NAME]); "
-        "docs/controllers.md"))
+        "its gains in [controller.kinematic]), ramsete, ltv_lqr, pure_pursuit, nmpc (each in [controller.NAME]; "
+        "nmpc runs only in the single-run engine, not in a sweep); docs/controllers.md"))
 
     @field_validator("tracking")
     @classmethod

@@ -346,6 +346,9 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
         if getattr(s, "backend", None) is not None:
             raise ValueError(f"run {k}: a MuJoCo plant (plant.model = 'mujoco') runs only in the single-run "
                              "engine (ddmr run), not in a batch or a sweep")
+        if s.controller.kinematic.single_run_only:
+            raise ValueError(f"run {k}: tracking {s.controller.kinematic.name!r} runs only in the single-run "
+                             "engine (ddmr run, ddmr compare without --sweep), not in a batch or a sweep")
         if any(s.sim_kwargs[key] != first.sim_kwargs[key] for key in _SHARED_TIMING):
             raise ValueError(f"run {k}: the runs of a batch need the same {', '.join(_SHARED_TIMING)}.")
         if s.trajectory != first.trajectory or s.plant.is_dc != first.plant.is_dc:

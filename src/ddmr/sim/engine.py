@@ -415,17 +415,31 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                              f"{plant.state_labels}, got {initial_state!r}.")
     h = control_period_s / substeps
     ref, ref_step = reference_grid(trajectory, n_steps, substeps, h, mode == "continuous")
+    planner = controller.kinematic.planner(nominal, trajectory, float(control_period_s), n_steps)
+    if planner is not None and backend is not None:
+        raise ValueError(f"tracking {controller.kinematic.name!r} plans in Python between the compiled "
+                         "segments and cannot drive a MuJoCo plant (`backend`); use the reduced model.")
+    noise = np.zeros((n_steps + 1, 5))
+    if dist.noise is not None and sum(dist.noise.std) > 0.0:
+        draw_noise(np.array(dist.noise.std, dtype=float), dist.noise.seed, noise)
+    wall = time.perf_counter()
+    if planner is not None:         # the plan rides in extra columns of the reference
+        ref = np.hstack([ref, np.zeros((ref.shape[0], len(planner.columns)))])
+        s0 = np.zeros(N_STATE)
+        if initial_state is not None:
+            s0[: plant.n_state] = init
+        planner.fill(0, s0[:3] + noise[0, :3], s0[3:5] + noise[0, 3:5], ref, ref_step, float(control_period_s))
     run = run_inputs(plant, nominal, controller, dist, payloads, initial_state, ref[0],
                      float(control_period_s))
     z = run.z0.copy()
     log = np.empty((n_steps + 1, len(_LOG_LABELS)))
-    noise = np.zeros((n_steps + 1, 5))
-    if run.noise_std.sum() > 0.0:
-        draw_noise(run.noise_std, run.noise_seed, noise)
-    wall = time.perf_counter()
     delay = min(int(dist.delay_samples), n_steps + 1)
     counts, queue = np.zeros(2), np.zeros((delay + 1, 2))
-    segment = n_steps + 1 if progress is None else max(1, _PROGRESS_SAMPLES)
+    if planner is not None:
+        segment = planner.every
+    else:
+        segment = n_steps + 1 if progress is None else max(1, _PROGRESS_SAMPLES)
+    reported = 0
     kern = kernels(run.cc)
     run_segment = kern["_run_segment"]
     k = 0
@@ -438,12 +452,16 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         stepper_meta = dict(model=type(stepper).__name__, slip_m=float(stepper.slip_m()))
         k = None
     while k is not None:
+        if planner is not None and k > 0:
+            planner.fill(k, z[:3] + noise[k, :3], z[3:5] + noise[k, 3:5], ref, ref_step, float(control_period_s))
         rows = run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
                             mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps,
                             run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
-        if progress is not None:
-            progress(abs(rows) if rows < 0 or rows > n_steps else rows, n_steps + 1)
-        if rows < 0 or rows > n_steps:
+        done = rows < 0 or rows > n_steps
+        if progress is not None and (done or rows - reported >= _PROGRESS_SAMPLES):
+            reported = abs(rows) if done else rows
+            progress(reported, n_steps + 1)
+        if done:
             break
         k = rows
     wall = time.perf_counter() - wall
@@ -460,7 +478,8 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                 duration_s=n_steps * control_period_s, wall_time_s=wall,
                 ddmr_version=__version__, nominal_plant=nominal,
                 landing_steps=tuple(int(k) for k in run.phase_steps[1:]),
-                backend=None if backend is None else stepper_meta)
+                backend=None if backend is None else stepper_meta,
+                planner=None if planner is None else planner.stats())
     return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
                      diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
 

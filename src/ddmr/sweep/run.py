@@ -69,6 +69,11 @@ def resolve_base(base: dict, *, source: str = "base scenario", base_dir: Path | 
     if resolved.get("plant", {}).get("model") == "mujoco":
         raise ScenarioError([f"{source}: plant.model: a MuJoCo plant runs only in the single-run engine "
                              "(ddmr run), not in a sweep: set plant.model = \"reduced\" in the base"])
+    from ..control.protocol import get_tracking
+    tracking = resolved.get("controller", {}).get("tracking", "kbbc")
+    if get_tracking(tracking).single_run_only:
+        raise ScenarioError([f"{source}: controller.tracking: {tracking!r} runs only in the single-run engine "
+                             "(ddmr run, ddmr compare without --sweep), not in a sweep: choose another tracking law"])
     trajectory = resolved.get("trajectory", {})
     if trajectory.get("kind") == "waypoints" and "file" in trajectory:
         del trajectory["file"]
