@@ -16,7 +16,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "control": ("Backstepping", "PIDGains", "PIDVelocity", "SlidingModeVelocity", "TrackingController",
                 "make_controller"),
-    "model": ("DCMotors", "IdealTorque", "MotorParams", "Payload", "Plant", "RobotParams"),
+    "model": ("DCMotors", "IdealTorque", "IdealVelocity", "MotorParams", "Payload", "Plant", "RobotParams"),
     "sim": ("SimResult", "Status", "replay", "simulate"),
     "trajectory": ("Circle", "FigureEight", "Line", "SineThenLine", "Trajectory", "Waypoints"),
 }

@@ -118,7 +118,7 @@ def _errors(pose, ref_pose):
 
 
 @pytest.mark.parametrize("v_r", [-1.5, 0.5, 1.0])
-def test_linearisation(v_r):
+def test_linearisation(v_r, derivatives):
     """Which sign the LQR's input has: the robot at a small error e from a reference on a
     straight line (ω_r = 0: the law's A leaves the ω_r coupling out, as WPILib's does), driving
     at (v_r + δv, δω). The rate of e, by a finite difference of the pose error along both exact
@@ -138,10 +138,10 @@ def test_linearisation(v_r):
         def e(t, pose0=pose0, du=du):
             ref = (v_r * math.cos(th0) * t, v_r * math.sin(th0) * t, th0)
             v, w = v_r + du[0], du[1]
-            return _errors(arc(pose0, v, w, t), ref)
+            return _errors(derivatives.arc(pose0, v, w, t), ref)
 
         assert e(0.0) == pytest.approx(e0, abs=1e-15)
-        rate = np.array([_d4(lambda t, j=j: e(t)[j], 0.0, 1e-3) for j in range(3)])
+        rate = np.array([derivatives.d4(lambda t, j=j: e(t)[j], 0.0, 1e-3) for j in range(3)])
         want = A @ e0 - B @ du
         assert rate == pytest.approx(want, abs=1e-3 * np.max(np.abs(want)))
         assert np.max(np.abs(rate - (A @ e0 + B @ du))) > 0.5 * np.max(np.abs(du))
@@ -205,50 +205,9 @@ def test_registered_and_dispatched():
 
 # ------------------------------------------------------------ the derivatives ------------
 
-def sine_reference(t, backwards=False):
-    """The paper's sine x_r = t, y_r = sin t (SPEC §2) in closed form: (x_r, y_r, θ_r, v_r,
-    ω_r, v̇_r, ω̇_r); v_r = √(1 + cos² t), ω_r = −sin t/(1 + cos² t), v̇_r = −sin t cos t/v_r,
-    ω̇_r = −cos t (3 − cos² t)/(1 + cos² t)². ``backwards``: driven in reverse gear (θ_r + π,
-    −v_r, −v̇_r)."""
-    s, c = math.sin(t), math.cos(t)
-    vr = math.sqrt(1.0 + c * c)
-    ref = [t, s, math.atan2(c, 1.0), vr, -s / (1.0 + c * c), -s * c / vr, -c * (3.0 - c * c) / (1.0 + c * c) ** 2]
-    if backwards:
-        ref[2] += math.pi if ref[2] <= 0.0 else -math.pi
-        ref[3], ref[5] = -ref[3], -ref[5]
-    return tuple(ref)
-
-
-def arc(pose0, v, w, t):
-    """The robot's pose after time ``t`` at constant (v, ω), exactly (ω ≠ 0)."""
-    x0, y0, th0 = pose0
-    th = th0 + w * t
-    return x0 + v / w * (math.sin(th) - math.sin(th0)), y0 - v / w * (math.cos(th) - math.cos(th0)), th
-
-
-def _d4(f, t, h):
-    return (f(t - 2 * h) - 8 * f(t - h) + 8 * f(t + h) - f(t + 2 * h)) / (12 * h)
-
-
-@pytest.mark.parametrize("backwards", [False, True], ids=["forwards", "backwards"])
-def test_reference_is_consistent(backwards):
-    """The closed-form reference is a unicycle motion and its v̇_r, ω̇_r are the rates of v_r,
-    ω_r (4th-order finite differences, h = 1e-3: truncation ~1e-12)."""
-    for t in np.linspace(0.3, 5.9, 9):
-        r = sine_reference(t, backwards)
-        d = [_d4(lambda u, j=j: sine_reference(u, backwards)[j], t, 1e-3) for j in range(5)]
-        assert d == pytest.approx([r[3] * math.cos(r[2]), r[3] * math.sin(r[2]), r[4], r[5], r[6]], abs=1e-10)
-
-
-# (t₀ on the sine, robot offset (dx, dy), heading offset, the robot's v, ω)
-MOTIONS = [(0.5, (0.05, -0.03), 0.1, 1.1, 0.4), (1.6, (-0.2, 0.1), -0.6, 0.7, -1.3),
-           (3.0, (0.0, 0.02), 0.0, 1.3, 0.9), (4.4, (0.3, 0.3), 1.2, -0.4, 2.0),
-           (5.5, (-0.01, 0.0), 0.0, 1.0, -0.2)]
-
-
 @pytest.mark.parametrize("backwards", [False, True], ids=["forwards", "backwards"])
 @pytest.mark.parametrize("name", list(LAWS))
-def test_command_derivatives_are_exact(name, backwards):
+def test_command_derivatives_are_exact(name, backwards, derivatives):
     """v̇_c, ω̇_c returned at (pose(t), ref(t)) against the 4th-order central difference of
     v_c, ω_c along the robot's exact arc at its measured (v, ω) and the closed-form
     reference. h = 1e-3: truncation ~ h⁴/30 |f⁽⁵⁾| ~ 3e-14 |f⁽⁵⁾|, rounding ~ 1e-16 |f|/h;
@@ -256,18 +215,10 @@ def test_command_derivatives_are_exact(name, backwards):
     scheduled gain's term, k_θ'(v_r) v̇_r e_θ, is at least 1.7e-3 where e_θ ≠ 0 here (leaving
     it out would fail)."""
     c = LAWS[name].kernel_consts(None)
-    h = 1e-3
-    for t0, (dx, dy), dth, v, w in MOTIONS:
-        r0 = sine_reference(t0, backwards)
-        pose0 = (r0[0] + dx, r0[1] + dy, r0[2] + dth)
-
-        def out(t, pose0=pose0, v=v, w=w):
-            return _lqr_law(c, _state(*arc(pose0, v, w, t - t0), v, w), sine_reference(t, backwards))
-
-        now = out(t0)
+    for now, d_vc, d_wc, _, _ in derivatives.motions(lambda pose, v, w, ref: _lqr_law(c, _state(*pose, v, w), ref), backwards):
         assert abs(now[2]) < 2.0
-        assert _d4(lambda t: out(t)[3], t0, h) == pytest.approx(now[5], abs=1e-8)
-        assert _d4(lambda t: out(t)[4], t0, h) == pytest.approx(now[6], abs=1e-8)
+        assert d_vc == pytest.approx(now[5], abs=1e-8)
+        assert d_wc == pytest.approx(now[6], abs=1e-8)
 
 
 # ------------------------------------------------------------ through ddmr ---------------

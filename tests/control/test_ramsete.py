@@ -108,42 +108,15 @@ def test_registered_and_dispatched():
 
 # ------------------------------------------------------------ the derivatives ------------
 
-def sine_reference(t, backwards=False):
-    """The paper's sine x_r = t, y_r = sin t (SPEC §2) in closed form: (x_r, y_r, θ_r, v_r,
-    ω_r, v̇_r, ω̇_r). With ẋ = 1, ẏ = cos t, ÿ = −sin t: v_r = √(1 + cos² t), ω_r = −sin t /
-    (1 + cos² t), v̇_r = −sin t cos t / v_r, ω̇_r = −cos t (3 − cos² t)/(1 + cos² t)².
-    ``backwards``: the same path driven in reverse gear (θ_r + π, −v_r, −v̇_r; ω_r is the
-    heading's rate either way)."""
-    s, c = math.sin(t), math.cos(t)
-    vr = math.sqrt(1.0 + c * c)
-    ref = [t, s, math.atan2(c, 1.0), vr, -s / (1.0 + c * c), -s * c / vr, -c * (3.0 - c * c) / (1.0 + c * c) ** 2]
-    if backwards:
-        ref[2] += math.pi if ref[2] <= 0.0 else -math.pi
-        ref[3], ref[5] = -ref[3], -ref[5]
-    return tuple(ref)
-
-
-def arc(pose0, v, w, t):
-    """The robot's pose after time ``t`` at constant (v, ω), exactly (ω ≠ 0)."""
-    x0, y0, th0 = pose0
-    th = th0 + w * t
-    return x0 + v / w * (math.sin(th) - math.sin(th0)), y0 - v / w * (math.cos(th) - math.cos(th0)), th
-
-
-def _d4(f, t, h):
-    """Fourth-order central difference of f at t."""
-    return (f(t - 2 * h) - 8 * f(t - h) + 8 * f(t + h) - f(t + 2 * h)) / (12 * h)
-
-
 @pytest.mark.parametrize("backwards", [False, True], ids=["forwards", "backwards"])
-def test_reference_is_consistent(backwards):
+def test_reference_is_consistent(backwards, derivatives):
     """The closed-form reference is a unicycle motion (ẋ_r = v_r cos θ_r, ẏ_r = v_r sin θ_r,
     θ̇_r = ω_r) and its v̇_r, ω̇_r are the rates of v_r, ω_r: checked by finite differences
     (h = 1e-3, 4th order: truncation ~ h⁴ = 1e-12 times derivatives of order 1..10)."""
     h = 1e-3
     for t in np.linspace(0.3, 5.9, 9):
-        r = sine_reference(t, backwards)
-        comp = [_d4(lambda u, j=j: sine_reference(u, backwards)[j], t, h) for j in range(5)]
+        r = derivatives.sine_reference(t, backwards)
+        comp = [derivatives.d4(lambda u, j=j: derivatives.sine_reference(u, backwards)[j], t, h) for j in range(5)]
         assert comp[0] == pytest.approx(r[3] * math.cos(r[2]), abs=1e-10)
         assert comp[1] == pytest.approx(r[3] * math.sin(r[2]), abs=1e-10)
         assert comp[2] == pytest.approx(r[4], abs=1e-10)
@@ -151,17 +124,9 @@ def test_reference_is_consistent(backwards):
         assert comp[4] == pytest.approx(r[6], abs=1e-10)
 
 
-# (t₀ on the sine, robot offset (dx, dy) from the reference, heading offset, robot's v, ω).
-# A zero heading offset starts the heading error at 0: the stencil crosses e_θ = 0 and the
-# series branch of sinc.
-MOTIONS = [(0.5, (0.05, -0.03), 0.1, 1.1, 0.4), (1.6, (-0.2, 0.1), -0.6, 0.7, -1.3),
-           (3.0, (0.0, 0.02), 0.0, 1.3, 0.9), (4.4, (0.3, 0.3), 1.2, -0.4, 2.0),
-           (5.5, (-0.01, 0.0), 0.0, 1.0, -0.2)]
-
-
 @pytest.mark.parametrize("backwards", [False, True], ids=["forwards", "backwards"])
 @pytest.mark.parametrize("gains", list(GAINS))
-def test_command_derivatives_are_exact(gains, backwards):
+def test_command_derivatives_are_exact(gains, backwards, derivatives):
     """v̇_c, ω̇_c returned at (pose(t), ref(t)) against the 4th-order central difference of
     v_c, ω_c along the exact arc of the robot at its measured (v, ω) and the closed-form
     reference. h = 1e-3: truncation ~ h⁴/30 |f⁽⁵⁾| (f⁽⁵⁾ <~ 1e4 with k ~ 10 1/s) ~ 3e-10,
@@ -169,22 +134,14 @@ def test_command_derivatives_are_exact(gains, backwards):
     derivatives of up to ~50 (the smallest of the dk/dt e_x terms here is 1.8e-3, of the
     b v_r sinc'(e_θ) ė_θ e_y terms, where e_θ ≠ 0, 3.4e-3: leaving either out would fail)."""
     c = GAINS[gains].kernel_consts(None)
-    h = 1e-3
-    for t0, (dx, dy), dth, v, w in MOTIONS:
-        r0 = sine_reference(t0, backwards)
-        pose0 = (r0[0] + dx, r0[1] + dy, r0[2] + dth)
-
-        def out(t, pose0=pose0, v=v, w=w):
-            pose = arc(pose0, v, w, t - t0)
-            return _ramsete_law(c, (*pose, v, w, 0.0, 0.0, 0.0), sine_reference(t, backwards))
-
-        now = out(t0)
+    for now, d_vc, d_wc, d_eth, eth_rate in derivatives.motions(lambda pose, v, w, ref: _ramsete_law(
+            c, (*pose, v, w, 0.0, 0.0, 0.0), ref), backwards):
         assert abs(now[2]) < 2.0                               # far from the wrap at ±π
-        assert _d4(lambda t: out(t)[3], t0, h) == pytest.approx(now[5], abs=1e-8)
-        assert _d4(lambda t: out(t)[4], t0, h) == pytest.approx(now[6], abs=1e-8)
+        assert d_vc == pytest.approx(now[5], abs=1e-8)
+        assert d_wc == pytest.approx(now[6], abs=1e-8)
         # and the errors' rates are those of the motion (the law's e_x, e_y, e_θ are the
         # pose's: a check of the stencil itself)
-        assert _d4(lambda t: out(t)[2], t0, h) == pytest.approx(sine_reference(t0, backwards)[4] - w, abs=1e-9)
+        assert d_eth == pytest.approx(eth_rate, abs=1e-9)
 
 
 # ------------------------------------------------------------ Lyapunov -------------------
@@ -249,7 +206,7 @@ def test_lyapunov_decreases_and_the_error_converges(closed_loops, name, pose):
 
 
 @pytest.mark.parametrize("name", list(CIRCLES))
-def test_lyapunov_rate_is_the_stated_one(closed_loops, name):
+def test_lyapunov_rate_is_the_stated_one(closed_loops, name, derivatives):
     """V̇ at states along each closed loop equals the docstring's −k e_x² − (k/b) e_θ²,
     k = 2ζ √(ω_r² + b v_r²) (the cross terms cancel). V̇ is measured, not derived: the
     compiled law's V at the pose moved along its own commanded velocity, q + τ (v_c cos θ,
@@ -273,7 +230,7 @@ def test_lyapunov_rate_is_the_stated_one(closed_loops, name):
             def V(d, qi=qi, qdot=qdot, ti=t[i]):
                 return _ramsete_law(c, _state(*(qi + d * qdot)), circle(ti + d, v_r, radius))[7]
 
-            rates.append(_d4(V, 0.0, tau))
+            rates.append(derivatives.d4(V, 0.0, tau))
             stated.append(-k * o[0] ** 2 - k / law.b * o[2] ** 2)
         rates, stated = np.array(rates), np.array(stated)
         assert np.all(stated <= 0.0)

@@ -151,16 +151,22 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
     assert len(combos) >= 12
 
     def spec(t, v, j):
+        ideal = {"actuator": {"kind": "velocity"}} if v == "none" else {}     # the wheels `none` drives
         return _spec(controller={"tracking": t, "velocity_loop": v, "pid": {"kp": 20.0, "ki": 65.0, "kd": 0.05}},
                      disturbances={"payload": [{"mass_kg": 0.25 * j, "time_s": 1.0}]},
-                     simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]})
+                     simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]}, **ideal)
 
-    lanes = [spec(t, v, j) for t, v in combos for j in range(MIN_LANE_RUNS)]
     # run by run is _run_kernel, the single run's own loop, for any type: two laws suffice
     # (each other law compiles its own copies of every kernel, tens of seconds in a cold CI)
     alone = [(t, v) for t, v in combos if t in ("kbbc", "ramsete")]
-    for specs, names in ((lanes, [c for c in combos for _ in range(MIN_LANE_RUNS)]),
-                         ([spec(t, v, 1) for t, v in alone], alone)):
+    batches = []
+    for ideal in (False, True):                 # a batch holds one actuator kind: `none`'s apart
+        mine = [c for c in combos if (c[1] == "none") == ideal]
+        batches.append(([spec(t, v, j) for t, v in mine for j in range(MIN_LANE_RUNS)],
+                        [c for c in mine for _ in range(MIN_LANE_RUNS)]))
+        mine = [c for c in alone if (c[1] == "none") == ideal]
+        batches.append(([spec(t, v, 1) for t, v in mine], mine))
+    for specs, names in batches:
         batch = simulate_batch(specs)
         for i, s in enumerate(specs):
             ok, want = _single_metrics(s)

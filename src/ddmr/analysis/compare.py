@@ -27,6 +27,7 @@ import csv
 import dataclasses
 import json
 import math
+import textwrap
 import time
 from pathlib import Path
 
@@ -115,8 +116,10 @@ def combination_id(track: str, loop: str) -> str:
 
 def combination_overrides(track: str, loop: str) -> list[str]:
     """The ``--set`` overrides that make a scenario run ``track + loop`` (the tracking law's
-    first: a problem of the loop's names the loop)."""
-    return [f"controller.tracking={json.dumps(track)}", f"controller.velocity_loop={json.dumps(loop)}"]
+    first: a problem of the loop's names the loop). ``none`` (ideal velocity tracking) also
+    sets ``actuator.kind = "velocity"``, the wheels it drives."""
+    out = [f"controller.tracking={json.dumps(track)}", f"controller.velocity_loop={json.dumps(loop)}"]
+    return out + ['actuator.kind="velocity"'] if loop == "none" else out
 
 
 # ---------------------------------------------------------------------------- what to rank by
@@ -656,8 +659,10 @@ def title(o: Outcome, *, sweep: bool = True) -> str:
 
 # ---------------------------------------------------------------------------- figures
 
-def _u_label(runs) -> str:
-    return "voltage [V]" if any(r.is_dc for r in runs) else "torque command [N m]"
+def _u_label(runs) -> tuple[str, str]:
+    """The axis label of the wheel inputs of ``runs`` and what they are (plural)."""
+    from ..model.plant import input_axis
+    return input_axis(r.actuator_kind for r in runs)
 
 
 def _dash(i: int) -> str | None:
@@ -782,10 +787,10 @@ def write_figures(o: Outcome, directory: Path) -> list[Path]:
     axes[0].set_title(f"Linear and angular velocity against the reference: {vs}", fontsize=9)
     save(fig, "velocities", axes)
     # wheel inputs: one row per combination, best first (overlaid, chattering inputs hide the others)
-    u = _u_label(runs)
+    u, what = _u_label(runs)
     order = sorted(range(len(runs)), key=lambda i: rank_of[runs[i].label])
-    fig, axes = plt.subplots(len(runs), 2, figsize=(12.0, 1.0 + 1.25 * len(runs)), sharex=True, sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(len(runs), 2, figsize=(12.0, 1.0 + 1.25 * len(runs)), sharex=True,
+                             sharey=len({r.actuator_kind for r in runs}) == 1, squeeze=False)
     for row, i in enumerate(order):
         r = runs[i]
         for col, sig in enumerate(("u_R", "u_L")):
@@ -797,13 +802,13 @@ def write_figures(o: Outcome, directory: Path) -> list[Path]:
             ax.tick_params(labelsize=7)
             ax.text(0.005, 0.96, label(r), transform=ax.transAxes, fontsize=7.5, va="top", zorder=10,
                     bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.85, pad=1.5))
-        axes[row, 0].set_ylabel(u.split(" ", 1)[1], fontsize=7)
-    axes[0, 0].set_title(f"u_R, right wheel {u}", fontsize=8)
-    axes[0, 1].set_title(f"u_L, left wheel {u}", fontsize=8)
+        axes[row, 0].set_ylabel(_u_label([r])[0].rsplit(" ", 1)[1], fontsize=7)      # the row's own unit
+    axes[0, 0].set_title(f"u_R, right wheel: {u}", fontsize=8)
+    axes[0, 1].set_title(f"u_L, left wheel: {u}", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"Wheel {'voltages' if 'V' in u else 'torque commands'}, one row per combination (best first): "
-                 f"{vs}", fontsize=9)
+    fig.suptitle("\n".join(textwrap.wrap(f"Wheel {what}, one row per combination (best first): {vs}", 160)),
+                 fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_size_inches()[1]))
     save(fig, "voltages", axes[:, 0], legend=False)
     return written
@@ -820,7 +825,7 @@ def _plots(o: Outcome) -> list[tuple[str, object]]:
     index = {r.label: i for i, r in enumerate(o.runs)}
     rank_of = {r["controller"]: r["rank"] for r in o.records}
     runs = sorted(o.runs, key=lambda r: -rank_of[r.label])
-    u = _u_label(runs)
+    u, what = _u_label(runs)
     figs = [
         ("path", _path_figure(runs, f"Path driven vs reference (x–y, equal scales): {vs}")),
         ("errors", _time_figure(runs, [("position_error", "position error [m]", [])],
@@ -829,7 +834,7 @@ def _plots(o: Outcome) -> list[tuple[str, object]]:
                                            ("omega", "ω [rad/s]", [("omega_r", "reference")])],
                                     f"Linear and angular velocity against the reference (dotted): {vs}")[0]),
         ("voltages", _time_figure(runs, [("u_R", f"u_R, right {u}", []), ("u_L", f"u_L, left {u}", [])],
-                                  f"Wheel {'voltages' if 'V' in u else 'torque commands'}: {vs}")[0]),
+                                  f"Wheel {what}: {vs}")[0]),
     ]
     for fid, fig in figs:
         for trace in fig.data:
@@ -877,9 +882,7 @@ def build_html(o: Outcome, *, figures=()) -> str:
     """``report.html``: what is compared, the ranking, the warnings and the single runs
     overlaid (paths, position error, v and ω, wheel inputs), in the style of ``ddmr report``
     (:mod:`ddmr.analysis.report`): one file, plotly.js inside, no network needed."""
-    import plotly.io as pio
-    from plotly.offline import get_plotlyjs
-    from .report import _CSS, _esc, _json_for_script
+    from .report import _esc, page, plot_block
     head = f"ddmr compare: {title(o)}"
     d = _description(o.plan)
     sets = " ".join(f"--set {s}" for s in o.plan.overrides)
@@ -905,39 +908,11 @@ def build_html(o: Outcome, *, figures=()) -> str:
                  "dotted verticals: payload landings and other events</p>")
     parts += [f"<p class='note diverged'>{_esc(r.label)} diverged at t = {r.diverged_at_s:.4g} s: drawn up to "
               "its last sample before the divergence</p>" for r in o.runs if r.diverged_at_s is not None]
-    for fid, fig in _plots(o):
-        spec = pio.to_json(fig, validate=False, pretty=False)
-        parts.append(f"<div class='plot' id='plot-{fid}'></div>"
-                     f"<script type='application/json' class='plot-spec' data-plot='{fid}'>"
-                     f"{_json_for_script(spec)}</script>")
+    parts += [plot_block(fid, fig) for fid, fig in _plots(o)]
     if figures:
         parts.append("<p class='meta'>the same plots as images (the wheel inputs one row per combination): "
                      + ", ".join(f"figures/{_esc(Path(f).name)}" for f in figures) + "</p>")
-    config = json.dumps(dict(responsive=True, displaylogo=False, scrollZoom=False,
-                             toImageButtonOptions=dict(format="png", scale=2)))
-    render = f"""
-(function(){{
-  var specs = document.querySelectorAll('script.plot-spec'), done = [];
-  specs.forEach(function(el){{
-    var fig = JSON.parse(el.textContent);
-    done.push(Plotly.newPlot('plot-' + el.dataset.plot, fig.data, fig.layout, {config}));
-  }});
-  Promise.all(done).then(function(){{ document.body.dataset.plotsRendered = String(done.length); }});
-}})();"""
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<meta name="generator" content="ddmr {_esc(__version__)}">
-<title>{_esc(head)}</title>
-<style>{_CSS}</style>
-<script>{get_plotlyjs()}</script>
-</head><body data-plots="{len(_PLOT_IDS)}"><main>
-{chr(10).join(parts)}
-<p class='meta'>Generated by ddmr {_esc(__version__)} with plotly.js (embedded; this file needs no network).</p>
-</main>
-<script>{render}</script>
-</body></html>
-"""
+    return page(head, parts, len(_PLOT_IDS))
 
 
 _PLOT_IDS = ("path", "errors", "velocities", "voltages")

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..model.plant import input_axis  # noqa: E402
 from ..sim.result import SimResult  # noqa: E402
 
 STYLE = {"pid": dict(color="tab:blue", lw=1.4, zorder=3), "smc": dict(color="tab:red", lw=1.0, alpha=0.75, zorder=2)}
@@ -181,12 +182,15 @@ def run_figures(result: SimResult, out_dir: Path, which, *, title: str, note: st
             paths += plot_paths({title: result}, out_dir / "path.png", f"Path vs reference - {title}",
                                 note=note, formats=formats)
             continue
-        panels = [p for p in RUN_FIGURES[name] if p[0] in result.signals]
+        plant = result.meta.get("plant")
+        panels = [p for p in RUN_FIGURES[name] if p[0] in result.signals
+                  and not (p[0] == "tau_R" and plant is not None and plant.is_velocity)]   # (no torques: all 0)
         fig, axes = plt.subplots(len(panels), 1, figsize=(8.0, 2.4 * len(panels) + 0.6), sharex=True,
                                  squeeze=False)
         for ax, (sig, ylabel, extra) in zip(axes[:, 0], panels):
             if sig == "u_R":
-                ylabel = "voltage [V]" if "i_R" in result.signals else "torque command [N m]"
+                ylabel = input_axis([plant.actuator.name if plant is not None else
+                                     ("dc" if "i_R" in result.signals else "torque")])[0]
             ax.plot(result.t_s, result[sig], lw=1.1, label=sig)
             for other in extra or ():
                 style = dict(ls="--", lw=1.0, color="black") if other.endswith("_r") else dict(lw=1.0)

@@ -120,8 +120,13 @@ class RunData:
         return sorted(({"offset_m": 0.0, **e} for e in events), key=lambda e: e["time_s"])
 
     @property
+    def actuator_kind(self) -> str:
+        """``"dc"``, ``"torque"`` or ``"velocity"`` (the scenario's ``actuator.kind``)."""
+        return self.scenario.get("actuator", {}).get("kind", "dc")
+
+    @property
     def is_dc(self) -> bool:
-        return self.scenario.get("actuator", {}).get("kind", "dc") == "dc"
+        return self.actuator_kind == "dc"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,6 +11,7 @@ from .pid import PIDGains, PIDVelocity  # noqa: I001
 from .sliding_mode import SlidingModeVelocity
 from .super_twisting import SuperTwistingVelocity
 from .computed_torque import ComputedTorqueVelocity
+from .ideal import IdealVelocityLoop
 from .backstepping import Backstepping
 from .ramsete import Ramsete
 from .ltv_lqr import LTVLQR
@@ -22,7 +23,7 @@ from .protocol import (N_LOOP_STATE, REGISTRY, TRACKING_REGISTRY, TrackingLaw, V
 from .tracking import INFO_LABELS, TrackingController
 
 __all__ = ["GAIN_SETS", "INFO_LABELS", "LOOPS", "LTVLQR", "N_LOOP_STATE", "NonlinearMPC", "REGISTRY", "TRACKING_REGISTRY",
-           "Backstepping", "ComputedTorqueVelocity", "PIDGains", "PIDVelocity", "PurePursuit", "Ramsete",
+           "Backstepping", "ComputedTorqueVelocity", "IdealVelocityLoop", "PIDGains", "PIDVelocity", "PurePursuit", "Ramsete",
            "SlidingModeVelocity",
            "SuperTwistingVelocity", "TrackingController", "TrackingLaw", "VelocityLoop", "get_loop",
            "get_tracking", "make_controller", "param", "register", "register_tracking"]

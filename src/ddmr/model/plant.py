@@ -1,4 +1,4 @@
-"""The plant: body dynamics, kinematics and one of two actuator models.
+"""The plant: body dynamics, kinematics and one of three actuator models.
 
 State (named by :data:`STATE_LABELS`)::
 
@@ -14,7 +14,9 @@ ideal-torque drives both stay 0.)
 With :class:`DCMotors` the input is the pair of armature voltages ``(u_R, u_L)`` [V],
 saturated at ``±U_max``. With :class:`IdealTorque` (a current-controlled drive) the input
 is the pair of wheel torques ``(τ_R, τ_L)`` [N m], limited to ``±τ_max``; the currents
-are then not states (they stay 0 and are dropped from outputs).
+are then not states (they stay 0 and are dropped from outputs). With :class:`IdealVelocity`
+the input is the pair of wheel speeds ``(ω_R, ω_L)`` [rad/s], followed at once: the
+kinematic unicycle, for ideal velocity tracking (``velocity_loop = "none"``).
 """
 
 from __future__ import annotations
@@ -68,14 +70,16 @@ STATE_UNITS = tuple(v.unit for v in KERNEL_STATE if v.physical)
 N_MEASURED = sum(v.measured for v in KERNEL_STATE)   # a controller sees the first N_MEASURED
 STATE_BOUNDS = tuple(v.bound for v in KERNEL_STATE)
 
-ACTUATOR_DC = 0        # the ``kind`` of DCMotors and IdealTorque in the compiled rates
+ACTUATOR_DC = 0        # the ``kind`` of DCMotors, IdealTorque and IdealVelocity in the compiled rates
 ACTUATOR_TORQUE = 1
+ACTUATOR_VELOCITY = 2
 
 
 class PlantConsts(NamedTuple):
-    """Flat constants of the plant for the compiled kernels (built by :meth:`Plant.consts`)."""
+    """Flat constants of the plant for the compiled kernels (built by :meth:`Plant.consts`;
+    ``u_max`` is inf for ideal velocity)."""
 
-    actuator: int   # ACTUATOR_DC or ACTUATOR_TORQUE
+    actuator: int   # ACTUATOR_DC, ACTUATOR_TORQUE or ACTUATOR_VELOCITY
     m_c_d: float    # m_c d [kg m]
     M_v: float      # m + 2 I_w / R^2 [kg]
     M_w: float      # I + 2 L^2 I_w / R^2 [kg m^2]
@@ -87,6 +91,18 @@ class PlantConsts(NamedTuple):
     k_emf: float    # K_b N [V s/rad]
     b: float        # viscous wheel friction [N m s/rad]
     u_max: float    # supply voltage [V] (DC) or torque limit [N m] (torque)
+
+
+#: The axis label and the plural name of each actuator kind's wheel inputs, for plots
+#: (``f"Wheel {name}"``).
+INPUT_AXIS = {"dc": ("voltage [V]", "voltages"), "torque": ("torque command [N m]", "torque commands"),
+              "velocity": ("wheel speed command [rad/s]", "speed commands")}
+
+
+def input_axis(kinds) -> tuple[str, str]:
+    """:data:`INPUT_AXIS` of the actuator kinds ``kinds`` together (joined by "or" where they differ)."""
+    found = [INPUT_AXIS[k] for k in dict.fromkeys(kinds)] or [INPUT_AXIS["dc"]]
+    return " or ".join(a for a, _ in found), " or ".join(b for _, b in found)
 
 
 class Actuator:
@@ -144,6 +160,25 @@ class IdealTorque(Actuator):
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+class IdealVelocity(Actuator):
+    """Ideal velocity-controlled wheels: each wheel turns at its commanded speed ``(ω_R, ω_L)``
+    [rad/s] at once, so the body moves at ``v = R (ω_R + ω_L)/2``, ``ω = R (ω_R − ω_L)/(2L)``
+    (the kinematic unicycle; the body's dynamics and the motors are not simulated, a payload
+    changes nothing). What ``velocity_loop = "none"`` drives: ideal velocity tracking, the
+    baseline that shows a tracking law alone."""
+
+    name = "velocity"
+    kind = 2
+    n_state = 5
+    inputs = ("w_R", "w_L")
+    input_unit = "rad/s"
+
+    @property
+    def input_limit(self) -> float:
+        return math.inf
+
+
+@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class Plant:
     """A robot body with its actuators.
 
@@ -157,22 +192,27 @@ class Plant:
     """
 
     robot: RobotParams = RobotParams()
-    actuator: DCMotors | IdealTorque = DCMotors()
+    actuator: DCMotors | IdealTorque | IdealVelocity = DCMotors()
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, RobotParams):
             raise TypeError(f"`robot` must be a RobotParams, got {type(self.robot).__name__}.")
         if not isinstance(self.actuator, Actuator):
             raise TypeError(
-                f"`actuator` must be DCMotors or IdealTorque, got {type(self.actuator).__name__}.")
+                f"`actuator` must be DCMotors, IdealTorque or IdealVelocity, got {type(self.actuator).__name__}.")
 
     @property
     def is_dc(self) -> bool:
         return isinstance(self.actuator, DCMotors)
 
     @property
+    def is_velocity(self) -> bool:
+        """Whether the wheels are ideal velocity sources (:class:`IdealVelocity`)."""
+        return isinstance(self.actuator, IdealVelocity)
+
+    @property
     def n_state(self) -> int:
-        """Number of physical states: 7 with DC motors, 5 with ideal torque."""
+        """Number of physical states: 7 with DC motors, 5 with ideal torque or velocity."""
         return self.actuator.n_state
 
     @property
@@ -185,7 +225,7 @@ class Plant:
 
     @property
     def input_limit(self) -> float:
-        """``U_max`` [V] with DC motors, ``τ_max`` [N m] with ideal torque."""
+        """``U_max`` [V] with DC motors, ``τ_max`` [N m] with ideal torque, inf with ideal velocity."""
         return self.actuator.input_limit
 
     @property
@@ -208,18 +248,27 @@ class Plant:
                                m.gear_efficiency * m.gear_ratio * m.torque_constant_nm_a,
                                m.back_emf_constant_v_s_rad * m.gear_ratio,
                                m.viscous_friction_nm_s_rad, m.supply_voltage_v)
-        return PlantConsts(ACTUATOR_TORQUE, r.chassis_mass_kg * r.com_offset_m, M_v, M_w,
+        return PlantConsts(self.actuator.kind, r.chassis_mass_kg * r.com_offset_m, M_v, M_w,
                            r.wheel_radius_m, r.half_track_m, 1.0, 1.0, 0.0, 0.0, 0.0,
-                           self.actuator.torque_limit_nm)
+                           self.actuator.input_limit)
 
 
 @jit_inline
 def wheel_drive_torques(i_r, i_l, u_r, u_l, c):
     """Torques ``(τ_R, τ_L)`` [N m] the actuators put on the wheels (before friction), from
-    the currents [A] (DC motors) or the raw commands [N m] (ideal torque)."""
+    the currents [A] (DC motors) or the raw commands [N m] (ideal torque); 0 for ideal
+    velocity (whose wheels feel no dynamics)."""
     if c.actuator == ACTUATOR_DC:
         return c.k_tau * i_r, c.k_tau * i_l
+    if c.actuator == ACTUATOR_VELOCITY:
+        return 0.0, 0.0
     return saturate(u_r, c.u_max), saturate(u_l, c.u_max)
+
+
+@jit_inline
+def commanded_velocity(u_r, u_l, c):
+    """``(v, ω)`` [m/s, rad/s] of wheels turning at ``(u_r, u_l)`` [rad/s] (ideal velocity)."""
+    return 0.5 * c.R * (u_r + u_l), 0.5 * c.R * (u_r - u_l) / c.L
 
 
 @jit_inline
@@ -235,9 +284,16 @@ def plant_rates(s, u_r, u_l, c):
     N_STATE-tuple: the rates of the state, of the odometer (``v``), of the electrical
     energy (``Σ u_j i_j`` [W]) and of the copper loss (``Σ R_a i_j²`` [W]).
 
+    With ideal velocity (:class:`IdealVelocity`) the pose moves at the commanded wheel
+    speeds and ``v, ω`` do not change (the engines set them to the command at each sample).
+
     Plain arithmetic on scalars (:func:`ddmr._vecmath.sincos` for the heading), so that
     the batch engine's loop over runs compiles to SIMD code.
     """
+    if c.actuator == ACTUATOR_VELOCITY:
+        vk, wk = commanded_velocity(u_r, u_l, c)
+        xk, yk, thk = pose_rates(s[THETA], vk, wk)
+        return xk, yk, thk, 0.0, 0.0, 0.0, 0.0, vk, 0.0, 0.0
     w_r, w_l = wheel_speeds(s[V], s[OMEGA], c.R, c.L)
     tau_r, tau_l = wheel_drive_torques(s[I_R], s[I_L], u_r, u_l, c)
     v_dot, omega_dot = body_accelerations(s[V], s[OMEGA], tau_r - c.b * w_r, tau_l - c.b * w_l, c)

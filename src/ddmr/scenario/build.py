@@ -7,7 +7,7 @@ from typing import Any
 
 from ..control.tracking import TrackingController
 from ..model.params import MotorParams, RobotParams
-from ..model.plant import DCMotors, IdealTorque, Plant
+from ..model.plant import DCMotors, IdealTorque, IdealVelocity, Plant
 from ..sim.disturbances import Disturbances
 from ..sim.windows import MetricSettings
 from ..trajectory import Circle, FigureEight, Line, SineThenLine
@@ -93,6 +93,8 @@ def build(s: Scenario) -> RunSpec:
     def plant_of(r, m):
         if s.actuator.kind == "dc":
             return Plant(robot=r, actuator=DCMotors(motor=m))
+        if s.actuator.kind == "velocity":
+            return Plant(robot=r, actuator=IdealVelocity())
         return Plant(robot=r, actuator=IdealTorque(torque_limit_nm=s.actuator.torque_limit_nm))
 
     nominal, real = plant_of(robot, motor), plant_of(real_robot, real_motor)

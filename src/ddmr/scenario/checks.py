@@ -177,6 +177,8 @@ def plant_modes(plants, *, v_max: float = 0.0, omega_max: float = 0.0) -> list[M
     the slower ones never bind)."""
     found = []
     for plant in plants:
+        if plant.is_velocity:            # the kinematic unicycle: no dynamics, no modes
+            continue
         c = plant.consts()
         electrical = c.R_a / c.L_a if plant.is_dc else math.inf
         with np.errstate(all="ignore"):
@@ -374,6 +376,8 @@ def actuator_provenance(scenario) -> dict:
                     assumed=[f for f, _, _ in MOTOR_SYMBOLS if f not in motors.model_fields_set],
                     mismatch={f: mis[f] for f, _, _ in MOTOR_SYMBOLS if mis.get(f, 1.0) != 1.0})
     act = scenario.actuator
+    if act.kind == "velocity":
+        return dict(kind="velocity", values={}, assumed=[], mismatch={})
     return dict(kind="torque", values=dict(torque_limit_nm=act.torque_limit_nm),
                 assumed=[] if "torque_limit_nm" in act.model_fields_set else ["torque_limit_nm"], mismatch={})
 
@@ -383,6 +387,9 @@ def provenance_note(provenance: dict, *, short: bool = False) -> str:
     if provenance["kind"] == "dc":
         return motor_note(provenance["values"], provenance["assumed"], factors=provenance["mismatch"],
                           short=short)
+    if provenance["kind"] == "velocity":
+        return ("Ideal velocity-controlled wheels (velocity_loop = 'none'): the kinematic unicycle, no body "
+                "dynamics, no motors.")
     limit = provenance["values"]["torque_limit_nm"]
     how = "ASSUMED (not set: ddmr's default, about the default motor's stall torque)" \
         if provenance["assumed"] else "as set in the scenario"

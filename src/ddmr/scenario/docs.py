@@ -73,11 +73,13 @@ def _section(model: type[BaseModel], prefix: str, out: list[str]) -> None:
             continue
         rows.append(f"| `{name}` | {_type_name(field.annotation)} | {_default(field)} | "
                     f"{(field.description or '').replace('|', '/')} |")
+    level = "##" if "." not in prefix.strip("[]") else "###"
+    doc = (model.__doc__ or "").strip().splitlines()[0] if model.__doc__ else ""
     if rows:
-        level = "##" if "." not in prefix.strip("[]") else "###"
-        out += [f"{level} `[{prefix}]`", "",
-                (model.__doc__ or "").strip().splitlines()[0] if model.__doc__ else "", "",
+        out += [f"{level} `[{prefix}]`", "", doc, "",
                 "| key | type | default | meaning [unit] |", "|---|---|---|---|", *rows, ""]
+    elif not subs and prefix.startswith("controller."):      # a loop without parameters (none)
+        out += [f"{level} `[{prefix}]`", "", doc, "", "No keys.", ""]
     for name, sub in subs:
         table = f"{prefix}.{name}" if prefix else name
         if name == "payload":

@@ -40,7 +40,9 @@ Flag = Annotated[bool, Strict()]
 class Actuator(Section):
     """Which actuator model drives the wheels."""
 
-    kind: Literal["dc", "torque"] = Field("dc", description="dc: voltage-driven DC motors; torque: ideal current-controlled drives")
+    kind: Literal["dc", "torque", "velocity"] = Field("dc", description=(
+        "dc: voltage-driven DC motors; torque: ideal current-controlled drives; velocity: ideal "
+        "velocity-controlled wheels, the kinematic unicycle (with velocity_loop = \"none\" only)"))
     torque_limit_nm: Pos = Field(1.9, description="torque limit of the ideal drives (kind = torque) [N m]")
 
 
@@ -263,7 +265,8 @@ class _ControllerBase(Section):
     model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False, validate_default=True, strict=False)
 
     velocity_loop: str = Field("pid", description=(
-        "which velocity loop runs: one of ddmr's (pid, smc, sta, computed_torque) or a user's own, "
+        "which velocity loop runs: one of ddmr's (pid, smc, sta, computed_torque; none: ideal velocity tracking, "
+        "with actuator.kind = \"velocity\") or a user's own, "
         "\"FILE.py:CLASS\" (the file relative to the scenario file; its parameters in [controller.NAME], "
         "NAME its class's `name`; docs/extending.md)"))
     tracking: str = Field("kbbc", description=(
@@ -596,6 +599,15 @@ class Scenario(Section):
                                  "set simulation.mode = 'sampled' (got 'continuous')")
         if self.plant.model == "mujoco" and not sampled:
             raise ValueError("plant.model: 'mujoco' needs simulation.mode = 'sampled' (got 'continuous')")
+        ideal = self.controller.velocity_loop == "none"
+        if ideal != (self.actuator.kind == "velocity"):
+            raise ValueError("controller.velocity_loop: 'none' (ideal velocity tracking) needs actuator.kind = "
+                             "\"velocity\" (ideal velocity-controlled wheels), and actuator.kind = \"velocity\" "
+                             f"needs velocity_loop = 'none' (got velocity_loop = {self.controller.velocity_loop!r}, "
+                             f"actuator.kind = {self.actuator.kind!r})")
+        if self.plant.model == "mujoco" and ideal:
+            raise ValueError("plant.model: 'mujoco' simulates the wheels' dynamics; velocity_loop = 'none' has none: "
+                             "set plant.model = \"reduced\"")
         if self.smc_needs_dc and self.actuator.kind != "dc":
             raise ValueError("controller.smc.input_level: 'voltage' needs actuator.kind = 'dc' (got 'torque')")
         return self

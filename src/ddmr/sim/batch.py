@@ -30,8 +30,8 @@ from .._jit import jit, jit_inline
 from .._layout import flatten, kind_leaves, layout, strided_reader, unflatten
 from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.motor import saturate
-from ..model.plant import (ACTUATOR_DC, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
-                           plant_rk4_step, wheel_drive_torques)
+from ..model.plant import (ACTUATOR_DC, ACTUATOR_VELOCITY, COPPER, ENERGY, N_STATE, OMEGA, V, Plant, PlantConsts,
+                           commanded_velocity, plant_rk4_step, wheel_drive_torques)
 from ..control.backstepping import tracking_errors
 from .engine import (_LOG_LABELS, COLUMN, _diverged, _phase_consts, _run_kernel, draw_noise, reference_grid,
                      run_inputs, sample_step)
@@ -188,6 +188,8 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind, tkind):
             w[(_U + 1) * LANES + l] = live * u_l
         h_r = _lane(w, _U, l)
         h_l = _lane(w, _U + 1, l)
+        if actuator == ACTUATOR_VELOCITY:           # ideal velocity: the body moves as commanded
+            w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l] = commanded_velocity(h_r, h_l, pc)
         tau_r, tau_l = wheel_drive_torques(s[5], s[6], h_r, h_l, pc)
         pe = position_error(ref[0], ref[1], s[0], s[1])
         w[_PE * LANES + l] = pe
@@ -351,7 +353,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
                              "engine (ddmr run, ddmr compare without --sweep), not in a batch or a sweep")
         if any(s.sim_kwargs[key] != first.sim_kwargs[key] for key in _SHARED_TIMING):
             raise ValueError(f"run {k}: the runs of a batch need the same {', '.join(_SHARED_TIMING)}.")
-        if s.trajectory != first.trajectory or s.plant.is_dc != first.plant.is_dc:
+        if s.trajectory != first.trajectory or s.plant.actuator.kind != first.plant.actuator.kind:
             raise ValueError(f"run {k}: the runs of a batch need the same trajectory and actuator kind.")
         d, d0 = s.disturbances, first.disturbances
         if (d.encoder_counts_per_rev, d.delay_samples) != (d0.encoder_counts_per_rev, d0.delay_samples):

@@ -26,8 +26,8 @@ from ..control.backstepping import tracking_errors
 from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController, controller_law
 from ..model.motor import saturate
 from ..model.params import Payload
-from ..model.plant import (COPPER, ENERGY, I_R, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, THETA,
-                           V, X, Y, Plant, PlantConsts, drive_torques, plant_rhs)
+from ..model.plant import (ACTUATOR_VELOCITY, COPPER, ENERGY, I_R, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, THETA,
+                           V, X, Y, Plant, PlantConsts, commanded_velocity, drive_torques, plant_rhs)
 from ..trajectory.base import REF_LABELS, Trajectory
 from .disturbances import Disturbances
 from .integrators import get_integrator, rk_combine, rk_update
@@ -55,7 +55,7 @@ SIGNAL_UNITS = {
     "e_x": "m", "e_y": "m", "e_theta": "rad",
     "e_x_measured": "m", "e_y_measured": "m", "e_theta_measured": "rad", "v_c": "m/s", "omega_c": "rad/s",
     "sigma_1": "-", "sigma_2": "-", "lyapunov": "m^2", "command_limited": "-",
-    "u_R": "V or N m", "u_L": "V or N m", "tau_R": "N m", "tau_L": "N m",
+    "u_R": "V, N m or rad/s", "u_L": "V, N m or rad/s", "tau_R": "N m", "tau_L": "N m",
     "electrical_energy": "J", "copper_loss": "J",
     "ex_world": "m", "ey_world": "m", "position_error": "m", "power": "W", "mass": "kg",
 }
@@ -282,6 +282,8 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
         s = z[:N_STATE]
         u_r, u_l = _sample(s, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
         delayed_command(queue, k, delay, u_r, u_l, u)
+        if pc.actuator == ACTUATOR_VELOCITY:         # ideal velocity: the body moves as commanded
+            z[V], z[OMEGA] = commanded_velocity(u[0], u[1], pc)
         log_sample(log[k], k, period, r, s, info, u, pc)
         if k == n_steps:
             return k + 1
@@ -400,7 +402,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                          "got mode='continuous'.")
     payloads = dist.payloads + ((payload,) if payload is not None else ())
     nominal = plant if nominal_plant is None else nominal_plant
-    if nominal.is_dc != plant.is_dc:
+    if nominal.actuator.kind != plant.actuator.kind:
         raise ValueError("`nominal_plant` must have the same actuator kind as `plant`.")
 
     n_steps = int(round(duration_s / control_period_s))

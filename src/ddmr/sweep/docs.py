@@ -17,7 +17,7 @@ from .spec import DISTRIBUTIONS, FORBIDDEN_KEYS, Sweep
 
 
 # types _type_name cannot spell from the annotation
-_TYPES = {(Sweep, "controllers"): "list of loop names (pid, smc, sta, computed_torque) or FILE.py:CLASS", (Sweep, "parameters"): "table: KEY = distribution",
+_TYPES = {(Sweep, "controllers"): "list of loop names (pid, smc, sta, computed_torque, none) or FILE.py:CLASS", (Sweep, "parameters"): "table: KEY = distribution",
           (DISTRIBUTIONS["fixed"], "value"): "any"}
 
 

@@ -84,11 +84,14 @@ def resolve_base(base: dict, *, source: str = "base scenario", base_dir: Path | 
 
 def run_doc(resolved: dict, loop: str, assignments) -> dict:
     """The scenario document of one run: ``resolved`` with ``(parts, value)`` assignments
-    applied, then the velocity loop ``loop``."""
+    applied, then the velocity loop ``loop`` (``none``, ideal velocity tracking, with the
+    wheels it drives: ``actuator.kind = "velocity"``)."""
     doc = _copy_tree(resolved)
     for parts, value in assignments:
         set_key(doc, parts, value)
     doc.setdefault("controller", {})["velocity_loop"] = loop
+    if loop == "none":
+        doc.setdefault("actuator", {})["kind"] = "velocity"
     return doc
 
 

@@ -129,7 +129,7 @@ class Sweep(_Dist):
     controllers: list[str] = Field(
         list(CONTROLLERS), min_length=1,
         description=("velocity loops each draw runs with (each at most once), on identical draws: "
-                     "names of ddmr's loops (pid, smc, sta, computed_torque) or a user's FILE.py:CLASS "
+                     "names of ddmr's loops (pid, smc, sta, computed_torque, none) or a user's FILE.py:CLASS "
                      "(relative to the base scenario)"))
     parameters: dict[str, Distribution] = Field(
         {}, description="key path of the base scenario = distribution (a table with `dist`)")
