@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import re
@@ -318,6 +319,30 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_analyze(args) -> int:
+    from .analysis import stability
+    from .scenario import ScenarioError, build, load_scenario
+    try:
+        spec = build(load_scenario(args.file, args.set))
+    except ScenarioError as exc:
+        raise UserError("\n".join(exc.problems)) from None
+    try:
+        result = stability.analyze(spec, speed_m_s=args.speed, search_period=not args.no_period_search)
+    except stability.AnalysisError as exc:
+        raise UserError(f"{args.file}: {exc}") from None
+    if args.figures:
+        from .analysis.outputs import output_directory
+        with output_directory(args.figures, kind="analyze", force=True, option="--figures") as target:
+            stability.bode_figure(spec, result, target.tmp / "bode.png")
+            stability.poles_figure(result, target.tmp / "poles.png")
+    if args.json:
+        print(json.dumps(result, indent=2, default=str))
+    else:
+        for line in stability.summary_lines(result):
+            print(line)
+    return 0
+
+
 def _cmd_compare(args) -> int:
     from rich.console import Console
 
@@ -581,6 +606,19 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--out", required=True, metavar="DIR", help="results directory, new or empty")
     _add_force_option(cm, "an earlier results directory DIR (only if it holds nothing but ddmr's files)")
     cm.set_defaults(func=_cmd_compare)
+    az = sub.add_parser("analyze", help="is the sampled loop stable, and up to which period? (poles, margins)",
+                        description="Linearise the scenario's closed loop (the engine's own one-sample map) about "
+                                    "a straight line; print its spectral radius, each velocity loop's gain and "
+                                    "phase margins and the largest stable control period (docs/analyze.md).")
+    az.add_argument("file", metavar="SCENARIO")
+    az.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key, as ddmr run --set (repeatable)")
+    az.add_argument("--speed", type=float, metavar="M_S",
+                    help="the straight line's speed [m/s] (default: the reference's largest)")
+    az.add_argument("--no-period-search", action="store_true", help="skip the search of the largest stable period")
+    az.add_argument("--json", action="store_true", help="print the analysis as JSON")
+    az.add_argument("--figures", metavar="DIR", help="write bode.png and poles.png into DIR (new or ddmr's)")
+    az.set_defaults(func=_cmd_analyze)
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")
     sc.add_argument("--markdown", action="store_true", help="print the key reference (docs/scenarios.md) instead")
     sc.set_defaults(func=_cmd_schema)
