@@ -343,6 +343,63 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .analysis import tune
+    from .scenario import ScenarioError
+    try:
+        if args.resume:
+            if args.file or args.out or args.loop or args.robust:
+                raise tune.TuneError("--resume DIR continues a study as it began: give no SCENARIO, --out, "
+                                     "--loop or --robust with it")
+            directory = Path(args.resume)
+            settings = tune.load_settings(directory)
+            trials = args.trials if args.trials is not None else settings.get("trials", 100)
+        else:
+            missing = [o for o, v in (("SCENARIO", args.file), ("--loop", args.loop), ("--robust", args.robust),
+                                      ("--out", args.out)) if not v]
+            if missing:
+                raise tune.TuneError(f"needs {', '.join(missing)} (or --resume DIR)")
+            directory = Path(args.out)
+            if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
+                raise tune.TuneError(f"--out {args.out}: exists and is not an empty directory; choose a new one, "
+                                     "or continue a study there with --resume")
+            settings = tune.new_settings(
+                args.file, args.set, args.loop, args.robust, objectives=args.objectives.split(","),
+                sampler=args.sampler, seed=args.seed, ranges=tune.parse_ranges(args.range),
+                params=[p.strip() for p in args.params.split(",")] if args.params else None,
+                penalty_saturation_m=args.penalty_saturation, penalty_chatter_m=args.penalty_chatter,
+                held_out_runs=args.held_out)
+            trials = 100 if args.trials is None else args.trials
+        if trials < 1:
+            raise tune.TuneError(f"--trials: must be >= 1, got {trials}")
+        settings["trials"] = max(trials, settings.get("trials", 0))
+        robust = tune.robustness_set(settings)               # every draw checked before DIR is made
+        directory.mkdir(parents=True, exist_ok=True)
+        (directory / tune.SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                      transient=True, disable=not sys.stderr.isatty()) as bar:
+            task = bar.add_task("tuning", total=trials)
+
+            def tick(done, total, best):
+                bar.update(task, completed=done, description=f"tuning (best J {best:.4g} m)")
+            doc = tune.run_study(settings, directory, trials=trials, progress=tick, robust=robust)
+    except ScenarioError as exc:
+        raise UserError("\n".join(exc.problems)) from None
+    except tune.TuneError as exc:
+        raise UserError(str(exc)) from None
+    h = doc["held_out"]
+    print(f"controller.{doc['loop']}: " + ", ".join(f"{k} {doc['start'][k]:.4g} -> {v:.4g}" for k, v in doc["best"].items()))
+    print(f"objective {doc['best_values'][0]:.4g} m (trial {doc['best_trial']}; {doc['trials_complete']} complete, "
+          f"{doc['trials_pruned']} pruned, {doc['time_per_trial_s']:.3g} s a trial)")
+    print(f"held out ({h['runs']} fresh draws): p95 max error after the window start {h['start']['p95_error_m']:.4g} m "
+          f"-> {h['tuned']['p95_error_m']:.4g} m; saturated {h['start']['mean_saturated']:.3g} -> "
+          f"{h['tuned']['mean_saturated']:.3g}")
+    print(f"wrote {directory}/ (tuned.toml, tuning.json, report.html, study.db)")
+    return 0
+
+
 def _cmd_compare(args) -> int:
     from rich.console import Console
 
@@ -619,6 +676,35 @@ def build_parser() -> argparse.ArgumentParser:
     az.add_argument("--json", action="store_true", help="print the analysis as JSON")
     az.add_argument("--figures", metavar="DIR", help="write bode.png and poles.png into DIR (new or ddmr's)")
     az.set_defaults(func=_cmd_analyze)
+    tu = sub.add_parser("tune", help="a velocity loop's gains chosen by optimisation over a robustness set",
+                        description="Optuna over the loop's gains, each candidate scored on the draws of a sweep "
+                                    "file through the batch engine (p95 of the late error plus penalties), "
+                                    "unstable candidates pruned by ddmr analyze; the study in DIR/study.db "
+                                    "(--resume DIR continues it); DIR/tuned.toml, tuning.json, report.html "
+                                    "(docs/tune.md).")
+    tu.add_argument("file", nargs="?", metavar="SCENARIO")
+    tu.add_argument("--loop", metavar="LOOP", help="the velocity loop to tune (pid, smc, sta, computed_torque, ...)")
+    tu.add_argument("--robust", metavar="SWEEP.toml", help="the robustness set: a sweep file's runs, seed, parameters")
+    tu.add_argument("--trials", type=int, metavar="N", help="trials in all (default 100; with --resume: "
+                                                            "the study's own number, or more)")
+    tu.add_argument("--out", metavar="DIR", help="the study's directory, new or empty")
+    tu.add_argument("--resume", metavar="DIR", help="continue the study in DIR (its files checked unchanged)")
+    tu.add_argument("--sampler", default="tpe", choices=("tpe", "cmaes"), help="Optuna's sampler (default tpe)")
+    tu.add_argument("--objectives", default="error", metavar="error|error,energy",
+                    help="error (default), or error,energy: a Pareto front (NSGA-II)")
+    tu.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    tu.add_argument("--params", metavar="KEY,...", help="the gains to tune (default: every log-scale gain)")
+    tu.add_argument("--range", action="append", default=[], metavar="KEY=LO:HI",
+                    help="a gain's search range (default: 1/30 to 30 times the scenario's value)")
+    tu.add_argument("--penalty-saturation", type=float, default=0.01, metavar="M",
+                    help="metres of objective per unit of mean saturated fraction (default 0.01)")
+    tu.add_argument("--penalty-chatter", type=float, default=0.01, metavar="M",
+                    help="metres of objective per unit of mean chatter (default 0.01)")
+    tu.add_argument("--held-out", type=int, metavar="N", help="fresh draws for the final comparison (default: as many "
+                                                             "as the robustness set)")
+    tu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of SCENARIO, as ddmr run --set (repeatable)")
+    tu.set_defaults(func=_cmd_tune)
     sc = sub.add_parser("schema", help="print the scenario JSON Schema")
     sc.add_argument("--markdown", action="store_true", help="print the key reference (docs/scenarios.md) instead")
     sc.set_defaults(func=_cmd_schema)

@@ -1,0 +1,379 @@
+"""``ddmr tune``: a velocity loop's gains chosen by Optuna over a robustness set, on the batch engine.
+
+Each candidate (a value of every tuned gain) runs the robustness set: the sweep file's draws
+(``runs``, ``seed``, ``parameters``: payloads, mismatch, noise, encoders, delay) applied to
+the scenario, all through :func:`ddmr.sim.batch.simulate_batch`. Its score [m]::
+
+    J = p95(e) + w_sat · mean(s) + w_chat · mean(min(1, TV / TV_chatter))
+
+with ``e`` each run's ``max_position_error_late_m`` (a diverged run counts
+:data:`DIVERGED_ERROR_M`), ``s`` its ``supply_saturated_fraction``, ``TV`` its
+``control_total_variation_v_per_s`` and ``TV_chatter = 0.1 f_c · 2 U_max`` the rate at which
+``ddmr run`` warns of chatter (the inputs swinging across their whole range on a tenth of the
+samples); ``w_sat``, ``w_chat`` default to 1 cm each (``--penalty-saturation``,
+``--penalty-chatter``). With ``--objectives error,energy`` the second objective is the mean
+``electrical_energy_j`` [J] and the sampler NSGA-II: the result is a Pareto front.
+
+Before a candidate is simulated, ``ddmr analyze``'s linearisation (:mod:`ddmr.analysis.stability`)
+of the sampled loop at the scenario's period and the reference's largest speed prunes it
+when its spectral radius is at least 1 (for a switching law that has no linearisation,
+nothing is pruned). The search space: every gain the loop declares ``log=True``, on a log
+scale from 1/30 to 30 times the scenario's value (within the declared bounds), or the
+ranges given with ``--range KEY=LO:HI``. The scenario's own gains are the first trial.
+
+The study lives in ``DIR/study.db`` (SQLite): ``ddmr tune --resume DIR`` continues it, after
+checking that the scenario and the sweep file are the ones it started with.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+DIVERGED_ERROR_M = 10.0            # the error a diverged run counts [m]
+RANGE_FACTOR = 30.0                # default search range: value / 30 .. value * 30
+SETTINGS = "tune.json"
+STUDY = "study.db"
+HELD_OUT_SEED_OFFSET = 1_000_003   # the held-out draws: the sweep's seed plus this
+
+
+class TuneError(ValueError):
+    """A bad request to ``ddmr tune``, one line."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Knob:
+    """One tuned gain: its section key, search bounds and scale."""
+
+    key: str
+    low: float
+    high: float
+    log: bool
+    start: float
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def knobs(scenario, loop: str, ranges: dict[str, tuple[float, float]], only=None) -> list[Knob]:
+    """The gains of ``loop`` to tune: ``only`` (names) or every ``log=True`` numeric one,
+    ranges from ``ranges`` or around the scenario's value (see the module docstring)."""
+    from .._params import declarations
+    from ..control.protocol import get_loop
+    cls = get_loop(loop)
+    decl = cls.section_declarations() if hasattr(cls, "section_declarations") else declarations(cls)
+    section = getattr(scenario.controller, loop).model_dump()
+    numeric = {k: d for k, d in decl.items() if d.get("section", True) and d.get("choices") is None
+               and d["type"] in (float, int) and isinstance(section.get(k), (int, float))
+               and not isinstance(section.get(k), bool)}
+    names = list(only) if only else [k for k, d in numeric.items() if d.get("log")]
+    for k in list(names) + list(ranges):
+        if k not in numeric:
+            raise TuneError(f"--params/--range: {k!r} is not a numeric gain of controller.{loop} "
+                            f"(one of {', '.join(numeric) or 'none'})")
+    names += [k for k in ranges if k not in names]
+    if not names:
+        raise TuneError(f"--loop {loop}: it declares no gain to tune; name some with --range KEY=LO:HI")
+    out = []
+    for k in names:
+        d, value = numeric[k], float(section[k])
+        log = bool(d.get("log"))
+        if k in ranges:
+            lo, hi = ranges[k]
+        elif value > 0:
+            lo, hi = value / RANGE_FACTOR, value * RANGE_FACTOR
+        else:
+            raise TuneError(f"controller.{loop}.{k} = {value:g}: no range around 0; give --range {k}=LO:HI")
+        for b in ("gt", "ge"):
+            if d.get(b) is not None:
+                lo = max(lo, d[b] if b == "ge" else d[b] * (1 + 1e-9) if d[b] > 0 else 1e-12)
+        if d.get("le") is not None:
+            hi = min(hi, d["le"])
+        if log and lo <= 0:
+            lo = hi / RANGE_FACTOR ** 2
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise TuneError(f"--range {k}={lo:g}:{hi:g}: needs finite LO < HI within its bounds")
+        out.append(Knob(k, float(lo), float(hi), log, min(max(value, lo), hi)))
+    return out
+
+
+def parse_ranges(items) -> dict[str, tuple[float, float]]:
+    """``["kp=5:60", ...]`` -> ``{"kp": (5.0, 60.0)}``; :class:`TuneError` naming a bad one."""
+    out = {}
+    for item in items or ():
+        key, _, span = item.partition("=")
+        lo, _, hi = span.partition(":")
+        try:
+            lo_f, hi_f = float(lo), float(hi)
+        except ValueError:
+            raise TuneError(f"--range {item!r}: expected KEY=LO:HI, e.g. kp=5:60") from None
+        if not (math.isfinite(lo_f) and math.isfinite(hi_f) and lo_f < hi_f):
+            raise TuneError(f"--range {item!r}: needs finite LO < HI")
+        out[key.strip()] = (lo_f, hi_f)
+    return out
+
+
+class Robust:
+    """The robustness set of one study: the runs of the sweep's draws, built once; a
+    candidate's gains replace the velocity loop of every run."""
+
+    def __init__(self, scenario_path: Path, overrides, sweep_path: Path, loop: str, *, seed_offset: int = 0,
+                 runs: int | None = None):
+        from ..scenario.load import apply_overrides, load_scenario, read_toml
+        from ..sweep.run import build_runs, resolve_base
+        from ..sweep.spec import draw_columns, parse_sweep
+        self.loop = loop
+        raw = read_toml(scenario_path)
+        doc = apply_overrides(raw, list(overrides) + [f'controller.velocity_loop="{loop}"'])
+        self.scenario = load_scenario(scenario_path, list(overrides) + [f'controller.velocity_loop="{loop}"'])
+        sweep = parse_sweep(read_toml(sweep_path), source=str(sweep_path), sweep_dir=Path(sweep_path).parent)
+        update = {"seed": sweep.seed + seed_offset}
+        if runs is not None:
+            update["runs"] = int(runs)
+        self.sweep = sweep.model_copy(update=update)
+        resolved = resolve_base(doc, source=str(scenario_path), base_dir=Path(scenario_path).parent)
+        columns = draw_columns(self.sweep)
+        n = self.sweep.runs
+        values = {k: col.take(0, n) for k, col in columns.items()}
+        self.runs = build_runs(resolved, loop, values, first=0, count=n)
+        self.section = getattr(self.scenario.controller, loop).model_dump()
+        self.period = float(self.scenario.simulation.control_period_s)
+
+    def _velocity(self, gains: dict[str, float]):
+        from ..control.protocol import get_loop
+        cls = get_loop(self.loop)
+        values = {**self.section, **gains}
+        return cls.from_section(values) if hasattr(cls, "from_section") else cls(**values)
+
+    def with_gains(self, gains: dict[str, float]):
+        """The runs with the velocity loop's section updated by ``gains``."""
+        from ..control.tracking import TrackingController
+        velocity = self._velocity(gains)
+        return [(scenario, dataclasses.replace(spec, controller=TrackingController(
+            kinematic=spec.controller.kinematic, velocity=velocity))) for scenario, spec in self.runs]
+
+    def base_spec(self, gains: dict[str, float]):
+        """The scenario itself (no draw) with ``gains``."""
+        from ..control.tracking import TrackingController
+        from ..scenario.build import build
+        spec = build(self.scenario)
+        return dataclasses.replace(spec, controller=TrackingController(kinematic=spec.controller.kinematic,
+                                                                        velocity=self._velocity(gains)))
+
+    def evaluate(self, gains: dict[str, float]) -> dict:
+        """The robustness set's metrics with ``gains`` (arrays, one entry per run)."""
+        from ..sweep.run import simulate_runs
+        return simulate_runs(self.with_gains(gains))
+
+
+def score(metrics: dict, *, u_max: float, period_s: float, w_sat: float, w_chat: float) -> dict:
+    """The objective's parts of one candidate's metrics (see the module docstring)."""
+    e = np.where(metrics["ok"], metrics["max_position_error_late_m"], DIVERGED_ERROR_M)
+    e = np.where(np.isfinite(e), e, DIVERGED_ERROR_M)
+    sat = np.nan_to_num(metrics["supply_saturated_fraction"], nan=1.0)
+    tv_chatter = 0.1 / period_s * 2.0 * u_max
+    chat = np.minimum(1.0, np.nan_to_num(metrics["control_total_variation_v_per_s"], nan=tv_chatter) / tv_chatter)
+    energy = np.nan_to_num(metrics["electrical_energy_j"], nan=0.0)
+    p95 = float(np.percentile(e, 95))
+    return dict(p95_error_m=p95, mean_saturated=float(sat.mean()), mean_chatter=float(chat.mean()),
+                diverged_fraction=float(1.0 - np.mean(metrics["ok"])), mean_energy_j=float(energy.mean()),
+                objective=p95 + w_sat * float(sat.mean()) + w_chat * float(chat.mean()))
+
+
+def _unstable(loop_gains, robust: Robust, speed: float) -> float | None:
+    """The spectral radius of the candidate's loop on the scenario itself (no draw),
+    linearised as ``ddmr analyze`` does (None: not analysable)."""
+    from . import stability
+    try:
+        m = stability.linearise(robust.base_spec(loop_gains), speed_m_s=speed)
+    except (stability.AnalysisError, ValueError, np.linalg.LinAlgError):
+        return None
+    return stability.spectral_radius(m)
+
+
+def _sampler(name: str, objectives: int, seed: int):
+    import optuna
+    if objectives > 1:
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    if name == "cmaes":
+        try:
+            import cmaes  # noqa: F401
+        except ImportError:
+            raise TuneError("--sampler cmaes needs the cmaes package: pip install cmaes") from None
+        return optuna.samplers.CmaEsSampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed)
+
+
+def robustness_set(settings: dict) -> Robust:
+    """The study's robustness set (every draw validated and built: a bad one is a
+    :class:`ddmr.scenario.ScenarioError` naming it)."""
+    return Robust(Path(settings["scenario"]), settings["set"], Path(settings["sweep"]), settings["loop"])
+
+
+def run_study(settings: dict, directory: Path, *, trials: int, progress=None, robust: Robust | None = None) -> dict:
+    """Run (or continue) the study of ``settings`` in ``directory`` until it holds ``trials``
+    finished trials; write tuned.toml, tuning.json and report.html. Returns tuning.json's
+    document. ``progress(done, total, best)`` after each trial."""
+    import optuna
+    from . import stability
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    robust = robustness_set(settings) if robust is None else robust
+    ks = [Knob(**k) for k in settings["knobs"]]
+    n_obj = len(settings["objectives"])
+    u_max = robust.runs[0][1].plant.input_limit
+    speed = stability.default_speed(robust.runs[0][1])
+    storage = f"sqlite:///{(directory / STUDY).resolve()}"
+    study = optuna.create_study(study_name="ddmr", storage=storage, load_if_exists=True,
+                                directions=["minimize"] * n_obj,
+                                sampler=_sampler(settings["sampler"], n_obj, settings["seed"]))
+    if not study.trials:
+        study.enqueue_trial({k.key: k.start for k in ks})
+    analysable = [True]
+    t0 = time.perf_counter()
+
+    def objective(trial):
+        gains = {k.key: trial.suggest_float(k.key, k.low, k.high, log=k.log) for k in ks}
+        if analysable[0]:
+            rho = _unstable(gains, robust, speed)
+            if rho is None:
+                analysable[0] = False
+            elif rho >= 1.0:
+                trial.set_user_attr("spectral_radius", rho)
+                raise optuna.TrialPruned()
+        parts = score(robust.evaluate(gains), u_max=u_max, period_s=robust.period,
+                      w_sat=settings["penalty_saturation_m"], w_chat=settings["penalty_chatter_m"])
+        for k, v in parts.items():
+            trial.set_user_attr(k, v)
+        return parts["objective"] if n_obj == 1 else (parts["objective"], parts["mean_energy_j"])
+
+    def done():
+        return sum(t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+                   for t in study.trials)
+
+    def callback(study_, trial):
+        if progress is not None:
+            best = min((t.values[0] for t in study_.trials if t.state == optuna.trial.TrialState.COMPLETE),
+                       default=math.nan)
+            progress(done(), trials, best)
+    remaining = trials - done()
+    if remaining > 0:
+        study.optimize(objective, n_trials=remaining, callbacks=[callback])
+    wall = time.perf_counter() - t0
+    return finish(settings, directory, study, robust, ks, wall=wall, analysable=analysable[0])
+
+
+def best_trial(study, n_obj: int):
+    """The best trial (single objective), or the front's trial of least error."""
+    import optuna
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if not complete:
+        raise TuneError("no trial completed: every candidate was pruned as unstable; widen the ranges (--range)")
+    if n_obj == 1:
+        return study.best_trial
+    return min(study.best_trials, key=lambda t: t.values[0])
+
+
+def finish(settings, directory: Path, study, robust: Robust, ks, *, wall: float, analysable: bool) -> dict:
+    """tuned.toml, tuning.json and report.html of a finished study."""
+    import optuna
+    from ..scenario.keys import set_key, parse_key
+    from ..scenario.load import apply_overrides, read_toml, validate_data
+    from .outputs import atomic_file
+    from .run import resolved_toml
+    n_obj = len(settings["objectives"])
+    best = best_trial(study, n_obj)
+    gains = {k.key: best.params[k.key] for k in ks}
+    start = {k.key: k.start for k in ks}
+    scenario_path = Path(settings["scenario"])
+    doc = apply_overrides(read_toml(scenario_path), list(settings["set"]) + [f'controller.velocity_loop="{settings["loop"]}"'])
+    for k, v in gains.items():
+        set_key(doc, parse_key(f"controller.{settings['loop']}.{k}"), float(v))
+    tuned = validate_data(doc, source="tuned", base_dir=scenario_path.parent)
+    atomic_file(directory / "tuned.toml", lambda p: p.write_text(resolved_toml(tuned)))
+    # held out: fresh draws of the same distributions, the starting and the tuned gains
+    held = Robust(scenario_path, settings["set"], Path(settings["sweep"]), settings["loop"],
+                  seed_offset=HELD_OUT_SEED_OFFSET, runs=settings["held_out_runs"])
+    u_max = held.runs[0][1].plant.input_limit
+    kw = dict(u_max=u_max, period_s=held.period, w_sat=settings["penalty_saturation_m"],
+              w_chat=settings["penalty_chatter_m"])
+    held_metrics = {"start": held.evaluate(start), "tuned": held.evaluate(gains)}
+    held_scores = {name: score(m, **kw) for name, m in held_metrics.items()}
+    states = optuna.trial.TrialState
+    trials = [dict(number=t.number, state=t.state.name.lower(), params=t.params,
+                   values=list(t.values) if t.values else None, **{k: v for k, v in t.user_attrs.items()})
+              for t in study.trials]
+    try:
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            importance = {k: float(v) for k, v in optuna.importance.get_param_importances(
+                study, target=lambda t: t.values[0]).items()}
+    except (RuntimeError, ValueError, ZeroDivisionError):
+        importance = None
+    out = dict(scenario=settings["scenario"], set=settings["set"], sweep=settings["sweep"], loop=settings["loop"],
+               objectives=settings["objectives"], sampler=settings["sampler"], seed=settings["seed"],
+               knobs=[dataclasses.asdict(k) for k in ks], start=start, best=gains,
+               best_trial=best.number, best_values=list(best.values), best_parts=dict(best.user_attrs),
+               trials_complete=sum(t.state == states.COMPLETE for t in study.trials),
+               trials_pruned=sum(t.state == states.PRUNED for t in study.trials),
+               pruning="by ddmr analyze's spectral radius" if analysable else
+               "none: the loop has no linearisation (a switching law)",
+               robustness_runs=robust.sweep.runs, wall_time_s=wall,
+               time_per_trial_s=wall / max(1, len(study.trials)),
+               held_out=dict(runs=held.sweep.runs, seed=held.sweep.seed, start=held_scores["start"],
+                             tuned=held_scores["tuned"]),
+               pareto=[dict(number=t.number, values=list(t.values), params=t.params) for t in study.best_trials]
+               if n_obj > 1 else None, importance=importance, trials=trials)
+    atomic_file(directory / "tuning.json", lambda p: p.write_text(json.dumps(out, indent=2, default=float) + "\n"))
+    from .tune_report import build
+    atomic_file(directory / "report.html", lambda p: p.write_text(build(out, held_metrics), encoding="utf-8"))
+    return out
+
+
+def new_settings(scenario_path, overrides, loop: str, sweep_path, *, objectives, sampler: str, seed: int,
+                 ranges, params, penalty_saturation_m: float, penalty_chatter_m: float, held_out_runs: int | None):
+    """The study's settings (what ``--resume`` continues), checked: the scenario with the
+    loop, the sweep file, the gains and their ranges."""
+    from ..scenario.load import load_scenario
+    from ..sweep.spec import parse_sweep
+    from ..scenario.load import read_toml
+    scenario_path, sweep_path = Path(scenario_path).resolve(), Path(sweep_path).resolve()
+    scenario = load_scenario(scenario_path, list(overrides) + [f'controller.velocity_loop="{loop}"'])
+    sweep = parse_sweep(read_toml(sweep_path), source=str(sweep_path), sweep_dir=sweep_path.parent)
+    if list(objectives) not in (["error"], ["error", "energy"]):
+        raise TuneError(f"--objectives {','.join(objectives)}: expected error or error,energy")
+    if sampler not in ("tpe", "cmaes"):
+        raise TuneError(f"--sampler {sampler}: expected tpe or cmaes")
+    _sampler(sampler, len(objectives), int(seed))          # (cmaes needs its package)
+    for name, w in (("--penalty-saturation", penalty_saturation_m), ("--penalty-chatter", penalty_chatter_m)):
+        if not (math.isfinite(w) and w >= 0):
+            raise TuneError(f"{name}: must be a finite length >= 0 [m], got {w!r}")
+    ks = knobs(scenario, loop, ranges, params)
+    return dict(scenario=str(scenario_path), scenario_sha256=_digest(scenario_path), set=list(overrides),
+                sweep=str(sweep_path), sweep_sha256=_digest(sweep_path), loop=loop, objectives=list(objectives),
+                sampler=sampler, seed=int(seed), knobs=[dataclasses.asdict(k) for k in ks],
+                penalty_saturation_m=float(penalty_saturation_m), penalty_chatter_m=float(penalty_chatter_m),
+                held_out_runs=int(held_out_runs or sweep.runs))
+
+
+def load_settings(directory: Path) -> dict:
+    """The settings of the study in ``directory``, its files checked unchanged."""
+    path = Path(directory) / SETTINGS
+    if not path.is_file() or not (Path(directory) / STUDY).is_file():
+        raise TuneError(f"--resume {directory}: holds no ddmr tune study ({SETTINGS} and {STUDY})")
+    settings = json.loads(path.read_text())
+    for key, what in (("scenario", "the scenario"), ("sweep", "the sweep file")):
+        p = Path(settings[key])
+        if not p.is_file():
+            raise TuneError(f"--resume {directory}: {what} {p} is gone")
+        if _digest(p) != settings[f"{key}_sha256"]:
+            raise TuneError(f"--resume {directory}: {what} {p} changed since the study began; a study continues "
+                            "only on the same problem: start a new one in another directory")
+    return settings
