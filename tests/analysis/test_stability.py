@@ -47,7 +47,7 @@ def test_the_omega_loop_is_the_hand_derivation(kd):
     m = st.linearise(spec, speed_m_s=1.0)
     hand = _hand().omega_loop_spectral_radius(95.0, 65.0, kd, v=1.0)
     inner = st.pieces(spec, m, outer=False)
-    assert st._channel_rho(inner, None, "omega") == pytest.approx(hand, rel=2e-6)
+    assert st.channel_radius(inner, "omega") == pytest.approx(hand, rel=2e-6)
     if hand > 1.0:          # with the (quiet) outer loop too; stable, its pose modes sit at 1 − 1e-13
         assert st.spectral_radius(m, "omega") == pytest.approx(hand, rel=2e-6)
 

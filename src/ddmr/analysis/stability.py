@@ -138,7 +138,8 @@ def _labels(spec, d: int) -> list[str]:
             + [f"u_{side} {j} samples ago" for j in range(1, d + 1) for side in ("R", "L")])
 
 
-def _classify(vec: np.ndarray, labels: list[str], idx: list[int]) -> str:
+def _classify(vec: np.ndarray, idx: list[int]) -> str:
+    """The channel of a pole's eigenvector ``vec`` over the engine states ``idx``."""
     pos = {j: i for i, j in enumerate(idx)}
 
     def c(j):
@@ -189,7 +190,7 @@ def linearise(spec, *, speed_m_s: float, period_s: float | None = None, plant=No
                             f"linearisation to analyse (a switching law){hint}")
     poles, vecs = np.linalg.eig(J)
     labels = _labels(spec, eng.delay)
-    channels = [_classify(vecs[:, i], labels, idx) for i in range(len(poles))]
+    channels = [_classify(vecs[:, i], idx) for i in range(len(poles))]
     return LoopModel(T, float(speed_m_s), [labels[j] for j in idx], J, poles, channels, x, saturated)
 
 
@@ -201,7 +202,7 @@ def spectral_radius(m: LoopModel, channel: str | None = None) -> float:
 
 # ---------------------------------------------------------------- the loops broken at the plant input
 
-def _plant_map(plant, speed: float, T: float, substeps: int, integrator: str, s0: np.ndarray, u0: np.ndarray):
+def _plant_map(plant, T: float, substeps: int, integrator: str, s0: np.ndarray, u0: np.ndarray):
     """``(A, B)`` of one control period of the compiled plant step, the input held, at the
     state ``s0`` and input ``u0`` (physical states only)."""
     from ..sim.engine import plant_step
@@ -286,7 +287,7 @@ def pieces(spec, m: LoopModel, *, plant=None, outer: bool = True) -> Pieces:
     eng.step(x)
     u0 = eng.command()
     n, nc, d, T = plant.n_state, N_CTRL_STATE, eng.delay, m.period_s
-    Ap, Bp = _plant_map(plant, m.speed_m_s, T, substeps, spec.sim_kwargs["integrator"], x[:N_STATE].copy(), u0)
+    Ap, Bp = _plant_map(plant, T, substeps, spec.sim_kwargs["integrator"], x[:N_STATE].copy(), u0)
     Ks, Kc, Gs, Gc = _controller_map(eng, x, n)
     if not outer:
         Ks[:, :3] = 0.0
@@ -535,14 +536,13 @@ def analyze(spec, *, speed_m_s: float | None = None, search_period: bool = True)
             entry["velocity_loops"] = {}
             for c in ("v", "omega"):
                 L = loop_transfer(inner, c, T)
-                closed = np.linalg.eigvals(inner.A) if inner.A.size else np.zeros(0)
                 g = gain_range(inner, c)
                 fr = margins(L)
                 # the gain margin from the exact stable range of the loop gain (for an unstable
                 # loop below 1: the factor the gain must fall by); the crossovers from L(e^jωT)
                 entry["velocity_loops"][c] = dict(
                     fr, gain_margin=g["high"], gain_margin_db=_db(g["high"]), lower_gain_margin=g["low"],
-                    spectral_radius=_channel_rho(inner, closed, c), stable=g["stable_at_1"])
+                    spectral_radius=channel_radius(inner, c), stable=g["stable_at_1"])
         if search_period:
             entry["period"] = largest_stable_period(spec, v, plant=plant)
         phases.append(entry)
@@ -663,10 +663,9 @@ def summary_lines(a: dict) -> list[str]:
     return out
 
 
-def _channel_rho(p: Pieces, closed: np.ndarray, channel: str) -> float:
+def channel_radius(p: Pieces, channel: str) -> float:
     """ρ of the velocity loops' poles of one channel (by the symmetry of their eigenvectors
     over v, ω and the currents)."""
-    del closed
     vals, vecs = np.linalg.eig(p.A)
     return float(max((abs(vals[i]) for i in range(len(vals)) if _inner_channel(vecs[:, i], p) == channel),
                      default=math.nan))
