@@ -49,7 +49,7 @@ def build(doc: dict, held: dict) -> str:
     if doc.get("importance"):
         imp = doc["importance"]
         fig = go.Figure([go.Bar(x=list(imp), y=list(imp.values()))])
-        fig.update_layout(title="Importance of each gain to the objective (fANOVA, optuna)",
+        fig.update_layout(title="Importance of each gain to the objective (optuna.importance, its default evaluator)",
                           xaxis_title="gain", yaxis_title="importance [-]")
         figs.append(("importance", fig))
     traces = []
