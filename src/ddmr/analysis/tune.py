@@ -66,10 +66,10 @@ def knobs(scenario, loop: str, ranges: dict[str, tuple[float, float]], only=None
     """The gains of ``loop`` to tune: ``only`` (names) or every ``log=True`` numeric one,
     ranges from ``ranges`` or around the scenario's value (see the module docstring)."""
     from .._params import declarations
-    from ..control.protocol import get_loop
-    cls = get_loop(loop)
+    cls = scenario.controller.loop_class          # (a user's FILE.py:CLASS too, as the scenario resolves it)
     decl = cls.section_declarations() if hasattr(cls, "section_declarations") else declarations(cls)
-    section = getattr(scenario.controller, loop).model_dump()
+    section = scenario.controller.loop_section().model_dump()
+    loop = cls.name
     numeric = {k: d for k, d in decl.items() if d.get("section", True) and d.get("choices") is None
                and d["type"] in (float, int) and isinstance(section.get(k), (int, float))
                and not isinstance(section.get(k), bool)}
@@ -126,10 +126,11 @@ class Robust:
 
     def __init__(self, scenario_path: Path, overrides, sweep_path: Path, loop: str, *, seed_offset: int = 0,
                  runs: int | None = None):
+        from ..control.user import absolute_spec
         from ..scenario.load import apply_overrides, load_scenario, read_toml
         from ..sweep.run import build_runs, resolve_base
         from ..sweep.spec import draw_columns, parse_sweep
-        self.loop = loop
+        self.loop = loop = absolute_spec(loop, Path(scenario_path).parent)     # a user's FILE.py:CLASS too
         raw = read_toml(scenario_path)
         doc = apply_overrides(raw, list(overrides) + [f'controller.velocity_loop="{loop}"'])
         self.scenario = load_scenario(scenario_path, list(overrides) + [f'controller.velocity_loop="{loop}"'])
@@ -143,12 +144,12 @@ class Robust:
         n = self.sweep.runs
         values = {k: col.take(0, n) for k, col in columns.items()}
         self.runs = build_runs(resolved, loop, values, first=0, count=n)
-        self.section = getattr(self.scenario.controller, loop).model_dump()
+        self.section = self.scenario.controller.loop_section().model_dump()
+        self.loop_class = self.scenario.controller.loop_class
         self.period = float(self.scenario.simulation.control_period_s)
 
     def _velocity(self, gains: dict[str, float]):
-        from ..control.protocol import get_loop
-        cls = get_loop(self.loop)
+        cls = self.loop_class
         values = {**self.section, **gains}
         return cls.from_section(values) if hasattr(cls, "from_section") else cls(**values)
 
@@ -294,7 +295,7 @@ def finish(settings, directory: Path, study, robust: Robust, ks, *, wall: float,
     scenario_path = Path(settings["scenario"])
     doc = apply_overrides(read_toml(scenario_path), list(settings["set"]) + [f'controller.velocity_loop="{settings["loop"]}"'])
     for k, v in gains.items():
-        set_key(doc, parse_key(f"controller.{settings['loop']}.{k}"), float(v))
+        set_key(doc, parse_key(f"controller.{robust.loop_class.name}.{k}"), float(v))
     tuned = validate_data(doc, source="tuned", base_dir=scenario_path.parent)
     atomic_file(directory / "tuned.toml", lambda p: p.write_text(resolved_toml(tuned)))
     # held out: fresh draws of the same distributions, the starting and the tuned gains
