@@ -50,3 +50,16 @@ def _piecewise_ivp(plant, t, inputs, *, method="DOP853", rtol=1e-13, atol=1e-14,
 def piecewise_ivp():
     """``piecewise_ivp(plant, t, inputs, method=..., rtol=..., atol=...)`` -> states (n, n_state)."""
     return _piecewise_ivp
+
+
+@pytest.fixture(scope="module")
+def forget_user_loops():
+    """A user's loop registers itself in this process: the modules after the one that uses
+    this see the registry, the loaded files and the compiled kernels as they were."""
+    from ddmr.control import protocol, user
+    from ddmr.sim import kernels
+    saved = [(d, dict(d)) for d in (protocol.REGISTRY, protocol._BY_CONSTS, user._LOADED, kernels._COPIES)]
+    yield
+    for d, before in saved:
+        d.clear()
+        d.update(before)

@@ -35,17 +35,9 @@ LOOP = "damped_pi.py:DampedPI"
 _SUMS = re.compile(r".*_(iae|ise|itae|rms|rms_nm)$|^control_total_variation_v_per_s$")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _forget_the_loop_afterwards():
-    """The loop registers itself in this process; the tests after these see the registry,
-    the loaded files and the compiled kernels as they were."""
-    from ddmr.control import protocol, user
-    from ddmr.sim import kernels
-    saved = [(d, dict(d)) for d in (protocol.REGISTRY, protocol._BY_CONSTS, user._LOADED, kernels._COPIES)]
-    yield
-    for d, before in saved:
-        d.clear()
-        d.update(before)
+# the loop registers itself in this process; the modules after this one see the registry,
+# the loaded files and the compiled kernels as they were
+pytestmark = pytest.mark.usefixtures("forget_user_loops")
 
 
 @pytest.fixture(scope="module")

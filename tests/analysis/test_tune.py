@@ -111,6 +111,7 @@ def test_a_directory_with_files_is_refused_and_kept(tmp_path, capsys):
     assert (d / "mine.txt").read_text() == "keep"
 
 
+@pytest.mark.usefixtures("forget_user_loops")
 def test_a_users_loop_is_tuned_too(tmp_path):
     # the shipped example's loop (examples/extending), named as its scenario names it
     example = ROOT / "examples" / "extending" / "scenario.toml"
