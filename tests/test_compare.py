@@ -225,7 +225,6 @@ def test_the_same_sweep_draws_for_every_combination(tmp_path):
     assert [float(r["p95_max_position_error_late_m"]) for r in rows] == p95
 
 
-@pytest.mark.usefixtures("forget_user_loops")
 def test_a_scenario_of_a_users_loop_compares_it_with_ddmrs(tmp_path):
     # the shipped example holds [controller.damped_pi], which a scenario may hold only while
     # that loop runs: compare leaves it out of the other combinations

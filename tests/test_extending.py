@@ -228,3 +228,17 @@ def test_ddmrs_own_kernels_are_stamped_with_the_whole_package(tmp_path):
     assert source_hash(tmp_path) == before
     (tmp_path / "sub" / "b.py").write_text("from .._jit import jit_inline\nx = 2\n")
     assert source_hash(tmp_path) != before
+
+
+def test_ddmr_tune_tunes_it(tmp_path):
+    # issue 13: ddmr tune on the loop, named as its scenario names it
+    sweep = tmp_path / "robust.toml"
+    sweep.write_text('scenario = "ignored.toml"\nruns = 4\nseed = 5\n[parameters]\n'
+                     '"disturbances.mismatch.chassis_mass_kg" = { dist = "uniform", low = 0.9, high = 1.1 }\n')
+    assert main(["tune", str(SCENARIO), "--set", "simulation.duration_s=2", "--set", "metrics.late_after_s=1",
+                 "--loop", "damped_pi.py:DampedPI", "--robust", str(sweep), "--trials", "3",
+                 "--out", str(tmp_path / "user")]) == 0
+    doc = json.loads((tmp_path / "user" / "tuning.json").read_text())
+    tuned = load_scenario(tmp_path / "user" / "tuned.toml")
+    assert set(doc["best"]) == {"bandwidth_v", "bandwidth_w"}
+    assert tuned.controller.loop_section().bandwidth_v == pytest.approx(doc["best"]["bandwidth_v"])

@@ -109,16 +109,3 @@ def test_a_directory_with_files_is_refused_and_kept(tmp_path, capsys):
     assert _tune(tmp_path) == 2
     assert "exists and is not an empty directory" in capsys.readouterr().err
     assert (d / "mine.txt").read_text() == "keep"
-
-
-@pytest.mark.usefixtures("forget_user_loops")
-def test_a_users_loop_is_tuned_too(tmp_path):
-    # the shipped example's loop (examples/extending), named as its scenario names it
-    example = ROOT / "examples" / "extending" / "scenario.toml"
-    assert main(["tune", str(example), "--set", "simulation.duration_s=2", "--set", "metrics.late_after_s=1",
-                 "--loop", "damped_pi.py:DampedPI", "--robust", str(_sweep(tmp_path, runs=4)), "--trials", "3",
-                 "--out", str(tmp_path / "user")]) == 0
-    doc = json.loads((tmp_path / "user" / "tuning.json").read_text())
-    tuned = load_scenario(tmp_path / "user" / "tuned.toml")
-    assert set(doc["best"]) == {"bandwidth_v", "bandwidth_w"}
-    assert tuned.controller.loop_section().bandwidth_v == pytest.approx(doc["best"]["bandwidth_v"])
