@@ -108,25 +108,26 @@ class _Engine:
         return self.log[self.k, [COLUMN["u_R"], COLUMN["u_L"]]]
 
 
-def _jacobian(f, x: np.ndarray, idx, rel: float = 1e-6) -> np.ndarray:
-    """Central differences of ``f`` at ``x`` in the coordinates ``idx``: (len(idx), len(idx))."""
+def _jacobian(f, x: np.ndarray, idx=None, rel: float = 1e-6) -> np.ndarray:
+    """Central differences of ``f`` at ``x``: in the coordinates ``idx`` of both input and
+    output, (len(idx), len(idx)); with ``idx=None``, of every output in every input."""
+    rows = slice(None) if idx is None else idx
     cols = []
-    for j in idx:
+    for j in range(x.size) if idx is None else idx:
         h = rel * max(1.0, abs(x[j]))
         xp, xm = x.copy(), x.copy()
         xp[j] += h
         xm[j] -= h
-        cols.append((f(xp)[idx] - f(xm)[idx]) / (2.0 * h))
+        cols.append((f(xp)[rows] - f(xm)[rows]) / (2.0 * h))
     return np.array(cols).T
 
 
 def _active(eng: _Engine, x: np.ndarray) -> list[int]:
     """The states that act on the loop: those whose perturbation moves another state (the
     odometer, the energies and a loop's unused slots only carry themselves along)."""
-    idx = list(range(eng.n))
-    J = _jacobian(eng.step, x, idx)
+    J = _jacobian(eng.step, x)
     eye = np.eye(eng.n)
-    return [j for j in idx if not np.allclose(J[:, j], eye[:, j], rtol=0.0, atol=1e-10)]
+    return [j for j in range(eng.n) if not np.allclose(J[:, j], eye[:, j], rtol=0.0, atol=1e-10)]
 
 
 def _labels(spec, d: int) -> list[str]:
@@ -220,15 +221,7 @@ def _plant_map(plant, T: float, substeps: int, integrator: str, s0: np.ndarray, 
         for _ in range(substeps):
             plant_step(s, u, pc, T / substeps, tab.a, tab.b, stages, tmp)
         return s[:n]
-    w0 = np.concatenate([s0[:n], u0])
-    cols = []
-    for j in range(n + 2):
-        h = 1e-6 * max(1.0, abs(w0[j]))
-        wp, wm = w0.copy(), w0.copy()
-        wp[j] += h
-        wm[j] -= h
-        cols.append((f(wp) - f(wm)) / (2 * h))
-    D = np.array(cols).T
+    D = _jacobian(f, np.concatenate([s0[:n], u0]))
     return D[:, :n], D[:, n:]
 
 
@@ -246,15 +239,7 @@ def _controller_map(eng: _Engine, x: np.ndarray, n: int):
         m[n:] = x[n:N_MEASURED]
         u_r, u_l = ev(m, np.ascontiguousarray(w[n:]), ref, cc, pn, dxc, info)
         return np.concatenate([[u_r, u_l], dxc])
-    w0 = np.concatenate([x[:n], x[N_STATE:N_STATE + N_CTRL_STATE]])
-    cols = []
-    for j in range(w0.size):
-        h = 1e-6 * max(1.0, abs(w0[j]))
-        wp, wm = w0.copy(), w0.copy()
-        wp[j] += h
-        wm[j] -= h
-        cols.append((f(wp) - f(wm)) / (2 * h))
-    D = np.array(cols).T
+    D = _jacobian(f, np.concatenate([x[:n], x[N_STATE:N_STATE + N_CTRL_STATE]]))
     return D[:2, :n], D[:2, n:], D[2:, :n], D[2:, n:]
 
 
