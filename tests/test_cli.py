@@ -125,8 +125,12 @@ def test_reproduce_end_to_end(tmp_path):
     # each run as a results directory, and the report of all of it
     assert sorted(p.name for p in (out / "runs").iterdir()) == [
         "nominal_pid", "nominal_smc", "payload_pid", "payload_smc"]
-    assert (out / "runs" / "payload_smc" / "timeseries.csv").exists()
+    assert (out / "runs" / "payload_smc" / "timeseries.parquet").exists()
     assert "does not hold" in (out / "report.html").read_text()
+    # the report was made from the runs in memory; `ddmr report` on the files makes the same page
+    from ddmr.analysis.report import build_report
+    from ddmr.analysis.results import load_results
+    assert build_report(load_results([out], names=[out.name])) == (out / "report.html").read_text(encoding="utf-8")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp dirs left
 
 

@@ -12,6 +12,8 @@ command line start without compiling or importing the numerical stack.
 import importlib
 
 __version__ = "0.1.0"
+#: Whether a first run says on stderr that it compiles the kernels (the command line sets it).
+ANNOUNCE_COMPILES = False
 
 _EXPORTS = {
     "control": ("Backstepping", "PIDGains", "PIDVelocity", "SlidingModeVelocity", "TrackingController",

@@ -122,3 +122,32 @@ def copies(dispatchers: dict, overrides: dict | None = None, cache_dir=None) -> 
             if name in space:
                 space[name] = value
     return out
+
+
+def will_compile(dispatcher) -> bool:
+    """Whether calling ``dispatcher`` will compile it: nothing of it is loaded in this process
+    and numba's cache holds nothing of it for this version of ddmr's sources (its index is
+    stamped with :func:`source_hash`). False where that cannot be told."""
+    if dispatcher.overloads:
+        return False
+    try:
+        return not dispatcher._cache._cache_file._load_index()
+    except Exception:            # an uncached dispatcher, or a numba whose cache is laid out otherwise
+        return False
+
+
+@contextlib.contextmanager
+def compile_notice(dispatcher, what: str = "the simulation kernels"):
+    """Around the first call of ``dispatcher``: when it will compile and the command line
+    asked for it (``ddmr.ANNOUNCE_COMPILES``), say so on stderr before, and how long it took after."""
+    import ddmr
+    if not (getattr(ddmr, "ANNOUNCE_COMPILES", False) and will_compile(dispatcher)):
+        yield
+        return
+    import sys
+    import time
+    print(f"ddmr: compiling {what} for this machine, once: they are cached for later runs "
+          "(about 40 s on 2 cores) ...", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    yield
+    print(f"ddmr: compiled and cached {what} in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)

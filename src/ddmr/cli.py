@@ -720,6 +720,8 @@ def main(argv: list[str] | None = None) -> int:
     file. ``DDMR_DEBUG=1`` shows the traceback of an unexpected error instead.
     """
     sys.unraisablehook = _interrupt_again
+    import ddmr
+    ddmr.ANNOUNCE_COMPILES = True
     try:
         from .analysis.outputs import OutputError
         try:

@@ -37,9 +37,10 @@ DIVERGE = ["--set", "actuator.kind=torque", "--set", "actuator.torque_limit_nm=1
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("runs")
+    both = ["--set", "output.csv=true"]      # the parquet (read first) and the CSV
     assert main(["run", str(TEMPLATE), "--out", str(base / "ok"), "--set", "simulation.duration_s=2",
-                 "--set", "output.figures=false"]) == 0
-    assert main(["run", str(TEMPLATE), "--out", str(base / "diverged"), *DIVERGE]) == 1
+                 "--set", "output.figures=false", *both]) == 0
+    assert main(["run", str(TEMPLATE), "--out", str(base / "diverged"), *DIVERGE, *both]) == 1
     meta = json.loads((base / "diverged" / "metadata.json").read_text())
     assert meta["status"] == "diverged" and 10 < meta["samples"] < 2001, meta
     assert (base / "ok" / "timeseries.parquet").exists(), "these tests need pyarrow"

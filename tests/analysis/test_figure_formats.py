@@ -41,3 +41,28 @@ def test_pdf_is_reproducible(tmp_path):
     assert pdfs[0].read_bytes() == pdfs[1].read_bytes()
     with pytest.raises(ValueError, match="formats"):
         save_figure(plt.figure(), tmp_path / "c.png", ("svg",))
+
+
+def test_figures_drawn_in_parallel_are_the_same_files_as_drawn_one_by_one(tmp_path, monkeypatch):
+    """The figures of a run, drawn in forked workers and in this process: the same bytes, and
+    laid out inside the figure (every axis label and title within its bounds, none cut)."""
+    import numpy as np
+    from PIL import Image
+
+    from ddmr.analysis import plots
+    from ddmr.scenario import build, validate_data
+    result = build(validate_data({"simulation": {"duration_s": 2.0}, "disturbances": {
+        "payload": [{"mass_kg": 1.0, "time_s": 1.0}]}})).simulate()
+    files = {}
+    for workers in ("2", "1"):
+        monkeypatch.setenv("DDMR_FIGURE_WORKERS", workers)
+        out = tmp_path / workers
+        paths = plots.run_figures(result, out, ["path", "errors", "velocities", "wheels"], title="t", note="a note")
+        files[workers] = {p.name: p.read_bytes() for p in paths}
+    assert files["1"] == files["2"] and len(files["1"]) == 4
+    for name in files["1"]:
+        image = np.asarray(Image.open(tmp_path / "1" / name).convert("L"))
+        # the texts reach near the edges but leave a white frame (nothing drawn across it)
+        for edge in (image[:, :3], image[:, -3:], image[:3, :]):
+            assert edge.min() > 200, name
+        assert image[:, :40].min() < 100, f"{name}: the y label should sit near the left edge"

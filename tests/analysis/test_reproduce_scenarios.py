@@ -21,7 +21,12 @@ energies moved: continuous PID +0.2 to +0.3 % (6.649 -> 6.667 J nominal), contin
 with the paper's gains 5.30 -> 48.3 J (its voltage switches at the integrator's stages, so its
 energy depends on the step: 24.4 J at 8 substeps, 13.7 J at 32; the run is warned as
 chattering), sampled with the paper's gains -110.8 -> 837.7 J (PID) and 387.1 -> 1067 J (SMC),
-the tuned gains +0.1 to +0.3 %."""
+the tuned gains +0.1 to +0.3 %.
+
+Then for issue 14 (a cold compile 40 % shorter): the single-run engine's integration of one
+control period became a function compiled on its own instead of inlined. 14 of the 16 runs
+moved by less than 1.2e-13 relative (the last bits of the compiled arithmetic); the two
+sampled PID runs with the paper's gains, on their limit cycle, by up to 8 % (ITAE of e_y)."""
 
 import json
 from pathlib import Path

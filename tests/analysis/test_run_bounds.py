@@ -97,7 +97,7 @@ def test_progress_reaches_every_stage_and_changes_no_bit(tmp_path, monkeypatch):
     from ddmr.sim import engine
     monkeypatch.setattr(engine, "_PROGRESS_SAMPLES", 1_000)
     s = load_scenario(TEMPLATE, ["simulation.duration_s=2.5", 'simulation.mode="sampled"',
-                                 'output.figures=["path"]'])
+                                 'output.figures=["path"]', "output.csv=true"])
     seen = {}
     run_scenario(s, tmp_path / "with", progress=lambda stage, done, total: seen.setdefault(stage, []).append(
         (done, total)))
@@ -111,7 +111,8 @@ def test_progress_reaches_every_stage_and_changes_no_bit(tmp_path, monkeypatch):
 
 
 def test_the_streamed_csv_reads_back_every_float_exactly(tmp_path):
-    s = _scenario("simulation.duration_s=50", 'simulation.mode="sampled"', "disturbances.noise.x_m=0.01")
+    s = _scenario("simulation.duration_s=50", 'simulation.mode="sampled"', "disturbances.noise.x_m=0.01",
+                  "output.csv=true")
     result, _, _, _ = run_scenario(s, tmp_path / "r")     # 50,001 rows: more than two blocks
     header = (tmp_path / "r" / "timeseries.csv").read_text().split("\n", 1)[0].split(",")
     table = np.loadtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", skiprows=1)

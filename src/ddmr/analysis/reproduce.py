@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import io
 import json
 import math
@@ -30,9 +31,9 @@ from ..scenario.model import Scenario
 from ..sim.result import SimResult
 from .outputs import output_directory
 from .metrics import CAPTURE_RADIUS_M, METRIC_UNITS, run_metrics
-from .plots import paper_figures, plot_position_error_settings
+from .plots import Drawing, paper_figure_jobs, plot_position_error_settings
 from .report import write_report
-from .results import PLOT_SIGNALS, load_results
+from .results import PLOT_SIGNALS, make_results, written_run
 from .run import write_run
 
 SCENARIOS = ("nominal", "payload")
@@ -323,15 +324,25 @@ def _reproduce_into(tmp: Path, name: str, gains: str, formats) -> tuple[list[dic
     fig_dir = tmp / "figures"
     nominal = {c: runs["nominal", c] for c in LOOPS}
     payload = {c: runs["payload", c] for c in LOOPS}
-    paper_figures(nominal, payload, fig_dir, setting=main.label, note=note, formats=formats)
+    jobs = paper_figure_jobs(nominal, payload, fig_dir, setting=main.label, note=note, formats=formats)
     by_setting = {main: runs, other: other_runs}
     for scenario in SCENARIOS:
         compare = {f"{loop.upper()}, {s.label}": by_setting[s][scenario, loop]
                    for loop in LOOPS for s in (CONTINUOUS, SAMPLED_1KHZ)}
-        plot_position_error_settings(
-            compare, fig_dir / f"extra_position_error_{scenario}.png",
+        jobs.append(functools.partial(
+            plot_position_error_settings, compare, fig_dir / f"extra_position_error_{scenario}.png",
             f"Position error, continuous vs 1 kHz sampled, {scenario} ({gains} gains)", note=note,
-            formats=formats)
+            formats=formats))
+    with Drawing(jobs) as drawing:        # the figures are drawn in other processes meanwhile
+        _write_study(tmp, name, gains, main, other, scenarios, runs, records, other_records, claims,
+                     other_claims)
+        drawing.wait()
+    return records, metrics_table(records)
+
+
+def _write_study(tmp, name, gains, main, other, scenarios, runs, records, other_records, claims,
+                 other_claims) -> None:
+    """The files of a reproduction but its figures: metrics, reproduction.md, the runs, the report."""
     doc = dict(ddmr_version=__version__, gains=gains, setting=dict(
         mode=main.mode, control_period_s=main.control_period_s, substeps=runs["nominal", "pid"].meta["substeps"], label=main.label,
         why=("continuous blocks, as the paper's Simulink model" if main.mode == "continuous"
@@ -346,12 +357,16 @@ def _reproduce_into(tmp: Path, name: str, gains: str, formats) -> tuple[list[dic
     (tmp / "metrics.csv").write_text(buf.getvalue())
     (tmp / "reproduction.md").write_text(reproduction_markdown(
         gains, main, claims, records, other, other_claims, other_records, _voltage_level_smc(main)))
+    written = []
     for (scenario, loop), s in scenarios.items():
         run_dir = tmp / "runs" / f"{scenario}_{loop}"
         run_dir.mkdir(parents=True)
         # the signals the report and the animation draw; the figures are those of figures/
         s = s.model_copy(update=dict(output=s.output.model_copy(update=dict(
-            signals=list(PLOT_SIGNALS), figures=False, parquet=False))))
-        write_run(run_dir, s, runs[scenario, loop], wall_time_s=runs[scenario, loop].meta["wall_time_s"])
-    write_report(load_results([tmp], names=[name]), tmp / "report.html")
-    return records, metrics_table(records)
+            signals=list(PLOT_SIGNALS), figures=False))))
+        r = runs[scenario, loop]
+        run_metrics_, meta = write_run(run_dir, s, r, wall_time_s=r.meta["wall_time_s"])
+        written.append(written_run(run_dir, s, r, run_metrics_, meta, s.output.signals))
+    # the report from what was just written, in memory (`ddmr report DIR` reads the same from the files)
+    study = json.loads(json.dumps({k: v for k, v in doc.items() if k not in ("runs", "claims")}))
+    write_report(make_results(written, json.loads(json.dumps(claims)), study, (name,)), tmp / "report.html")

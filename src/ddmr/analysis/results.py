@@ -509,15 +509,42 @@ def load_run(directory: Path | str, label: str | None = None) -> RunData:
     n = _drawn_rows(path, signals, diverged)
     if n == 0:
         raise ResultsError(f"{directory}: diverged at its first sample (t = 0): nothing to draw")
+    return _run_data(directory, scenario, metrics, meta, signals, n, label)
+
+
+def _run_data(directory: Path, scenario: dict, metrics: dict, meta: dict, signals, n: int,
+              label: str | None) -> RunData:
+    """The :class:`RunData` of the first ``n`` rows of ``signals`` (the drawn ones)."""
     drawn = {}
     for k, v in signals.items():
         if k in PLOT_SIGNALS:
-            v = v[:n].copy()
+            v = np.array(v[:n], dtype=float)
             v[~np.isfinite(v)] = np.nan            # gaps in a plot, never an infinite axis
             drawn[k] = v
-    name = label or scenario.get("name") or directory.resolve().name
-    return RunData(label=name, path=directory, scenario=scenario, metrics=metrics, meta=meta,
-                   signals=drawn, diverged_at_s=float(signals["t"][-1]) if diverged else None)
+    name = label or scenario.get("name") or Path(directory).resolve().name
+    diverged = meta["status"] == "diverged"
+    return RunData(label=name, path=Path(directory), scenario=scenario, metrics=metrics, meta=meta,
+                   signals=drawn, diverged_at_s=float(signals["t"][len(signals["t"]) - 1]) if diverged else None)
+
+
+def written_run(directory: Path | str, scenario, result, metrics: dict, meta: dict, signals="all") -> RunData:
+    """The :class:`RunData` that :func:`load_run` reads from ``directory`` once
+    :func:`ddmr.analysis.run.write_run` has written ``scenario``'s ``result`` there (with its
+    ``metrics`` and ``meta``), made from them in memory instead of read back: the same
+    scenario (every default filled in), documents (as JSON gives them back) and signals
+    (``output.signals``; the files hold the very same floats)."""
+    from .run import _names
+    as_json = lambda doc: json.loads(json.dumps(doc))     # noqa: E731 (tuples as lists, as read)
+    data = scenario.model_dump(mode="json", exclude_none=True)
+    if data["trajectory"]["kind"] == "waypoints":
+        data["trajectory"].pop("file", None)            # as resolved_toml writes it
+    scenario_doc = as_json(data)
+    meta = as_json(meta)
+    series = {name: result[name] for name in _names(result, signals)}
+    diverged = meta["status"] == "diverged"
+    n = len(series["t"]) - (1 if diverged else 0)
+    return _run_data(Path(directory), scenario_doc, as_json(dict(status=meta["status"], **metrics)), meta,
+                     series, n, None)
 
 
 def is_reproduction(directory: Path) -> bool:
@@ -549,9 +576,16 @@ def load_results(directories, names=None) -> Results:
             runs += [load_run(p) for p in subdirs]
         else:
             runs.append(load_run(d))
+    sources = tuple(names) if names is not None else tuple(str(d) for d in directories)
+    return make_results(runs, claims, study, sources)
+
+
+def make_results(runs, claims=(), study=None, sources=()) -> Results:
+    """:class:`Results` of ``runs`` (:class:`RunData`), their labels made unique by appending
+    the directory where two runs share one."""
+    runs = list(runs)
     labels = [r.label for r in runs]
     for i, r in enumerate(runs):
         if labels.count(r.label) > 1:
             runs[i] = dataclasses.replace(r, label=f"{r.label} ({r.path})")
-    sources = tuple(names) if names is not None else tuple(str(d) for d in directories)
-    return Results(runs=tuple(runs), claims=tuple(claims), study=study, sources=sources)
+    return Results(runs=tuple(runs), claims=tuple(claims), study=study, sources=tuple(sources))

@@ -8,6 +8,7 @@ diverges still gets its directory, with ``status: "diverged"`` and the reason in
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -44,7 +45,7 @@ def divergence_reason(result: SimResult) -> str:
     return f"diverged at t = {t:.6g} s: {state}"
 
 
-_BLOCK_ROWS = 20_000        # rows formatted and written at a time
+_BLOCK_ROWS = 200_000       # rows converted and written at a time
 
 
 def _names(result: SimResult, signals) -> list[str]:
@@ -52,40 +53,48 @@ def _names(result: SimResult, signals) -> list[str]:
     return [n for n in names if n in result.signals]
 
 
-def write_timeseries(result: SimResult, signals, directory: Path, parquet: bool, *,
-                     progress=None) -> list[str]:
-    """Write ``timeseries.csv`` (17 significant digits: every float reads back exactly) and,
-    with ``parquet`` and pyarrow installed, ``timeseries.parquet``; returns their names.
+def timeseries_schema(names, scenario_name: str = ""):
+    """The Arrow schema of a run's time series: one float64 column per signal, its unit
+    (:data:`ddmr.sim.engine.SIGNAL_UNITS`) in the field's metadata (``unit``), ddmr's
+    version and the scenario's name in the schema's."""
+    import pyarrow as pa
+    return pa.schema([pa.field(n, pa.float64(), metadata={"unit": SIGNAL_UNITS.get(n, "")}) for n in names],
+                     metadata={"ddmr_version": __version__, "scenario": scenario_name})
+
+
+def write_timeseries(result: SimResult, signals, directory: Path, *, parquet: bool = True, csv: bool = False,
+                     scenario_name: str = "", progress=None) -> list[str]:
+    """Write ``timeseries.parquet`` (with ``parquet``) and ``timeseries.csv`` (with ``csv``),
+    both exact: float64 columns in the parquet, and in the CSV each float's shortest text
+    that reads back to the same bits (Arrow's writer); returns their names.
 
     Both are written block by block, so no text or table copy of the whole run is ever
     held; ``progress(rows_done, rows_total)`` is called after each block.
     """
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+    import pyarrow.parquet as pq
+
     names = _names(result, signals)
     cols = [np.asarray(result[n], dtype=float) for n in names]
     n = len(result.t_s)
     tick = progress or (lambda done, total: None)
-    line = ",".join(["%.17g"] * len(names)) + "\n"
-    with open(directory / "timeseries.csv", "w", newline="") as fh:
-        fh.write(",".join(names) + "\n")
-        for start in range(0, n, _BLOCK_ROWS):
-            block = np.column_stack([c[start:start + _BLOCK_ROWS] for c in cols]).tolist()
-            fh.write("".join(line % tuple(row) for row in block))
+    schema = timeseries_schema(names, scenario_name)
+    with contextlib.ExitStack() as stack:
+        writers = []
+        if parquet:
+            writers.append(stack.enter_context(pq.ParquetWriter(directory / "timeseries.parquet", schema)))
+        if csv:
+            fh = stack.enter_context(open(directory / "timeseries.csv", "wb"))
+            fh.write((",".join(names) + "\n").encode())
+            writers.append(stack.enter_context(pa_csv.CSVWriter(
+                fh, schema, write_options=pa_csv.WriteOptions(include_header=False, quoting_style="none"))))
+        for start in range(0, max(n, 1), _BLOCK_ROWS):
+            table = pa.table({name: c[start:start + _BLOCK_ROWS] for name, c in zip(names, cols)}, schema=schema)
+            for w in writers:
+                w.write_table(table)
             tick(min(n, start + _BLOCK_ROWS), n)
-    written = ["timeseries.csv"]
-    if parquet:
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            return written
-        schema = pa.schema([(name, pa.float64()) for name in names])
-        rows = 10 * _BLOCK_ROWS
-        with pq.ParquetWriter(directory / "timeseries.parquet", schema) as writer:
-            for start in range(0, max(n, 1), rows):
-                writer.write_table(pa.table({name: c[start:start + rows] for name, c in zip(names, cols)},
-                                            schema=schema))
-        written.append("timeseries.parquet")
-    return written
+    return [f for f, on in (("timeseries.parquet", parquet), ("timeseries.csv", csv)) if on]
 
 
 def max_run_memory_bytes() -> int:
@@ -137,7 +146,8 @@ def estimate_run(scenario: Scenario) -> RunEstimate:
     memory = 8 * samples * (_SAMPLE_VALUES + ref_rows * _REF_ROW_VALUES) + _BASE_MEMORY
     signals = scenario.output.signals
     columns = len(SIGNAL_UNITS) if signals == "all" else len(set(signals) | {"t"})
-    per_value = _CSV_BYTES_PER_VALUE + (_PARQUET_BYTES_PER_VALUE if scenario.output.parquet else 0.0)
+    per_value = ((_CSV_BYTES_PER_VALUE if scenario.output.csv else 0.0)
+                 + (_PARQUET_BYTES_PER_VALUE if scenario.output.parquet else 0.0))
     return RunEstimate(samples, int(memory), int(samples * columns * per_value))
 
 
@@ -156,7 +166,7 @@ def check_run_fits(scenario: Scenario, out_dir: Path | str) -> RunEstimate:
     if free is not None and est.output_bytes > free:
         raise ValueError(f"simulation.duration_s: {sim.duration_s:g} s at {sim.control_period_s:g} s per "
                          f"sample is {est.describe()}, more than the {_gb(free)} free where {out_dir} goes; "
-                         f"{fix}, keep fewer output.signals, or set output.parquet = false")
+                         f"{fix}, or keep fewer output.signals{', or set output.csv = false' if scenario.output.csv else ''}")
     return est
 
 
@@ -214,7 +224,8 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     tmp = Path(directory)
     (tmp / "scenario.toml").write_text(resolved_toml(scenario))
     files = ["scenario.toml"]
-    files += write_timeseries(result, scenario.output.signals, tmp, scenario.output.parquet,
+    files += write_timeseries(result, scenario.output.signals, tmp, parquet=scenario.output.parquet,
+                              csv=scenario.output.csv, scenario_name=scenario.name,
                               progress=lambda done, total: tick("writing the time series (rows)", done, total))
     (tmp / "metrics.json").write_text(json.dumps(dict(status=meta["status"], **metrics), indent=2) + "\n")
     files.append("metrics.json")

@@ -538,7 +538,8 @@ class Output(Section):
 
     signals: list[str] | Literal["all"] = Field("all", description="signals in the time series: 'all' or a list of names")
     figures: list[Literal[FIGURES]] | bool = Field(True, description=f"figures to draw: true (all), false, or a list of {list(FIGURES)}")
-    parquet: Flag = Field(True, description="also write timeseries.parquet when pyarrow is installed")
+    parquet: Flag = Field(True, description="write the time series as timeseries.parquet (binary, exact, units in its schema)")
+    csv: Flag = Field(False, description="also write the time series as timeseries.csv (text, every float exact)")
 
     @field_validator("signals")
     @classmethod
@@ -548,6 +549,13 @@ class Output(Section):
             if unknown:
                 raise ValueError(f"unknown signal(s) {unknown}; known: {sorted(SIGNAL_UNITS)}")
         return v
+
+    @model_validator(mode="after")
+    def _some_time_series(self):
+        if not (self.parquet or self.csv):
+            raise ValueError("output.parquet: false with output.csv false writes no time series, which "
+                             "`ddmr report` and `ddmr animate` read; set one of them true")
+        return self
 
 
 class Scenario(Section):

@@ -12,6 +12,7 @@ The loop is compiled (numba). Everything is logged once per control period.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from typing import NamedTuple
@@ -20,7 +21,7 @@ import numba
 import numpy as np
 
 from .. import __version__
-from .._jit import jit, jit_inline
+from .._jit import compile_notice, jit, jit_inline
 from .._layout import unflatten
 from ..control.backstepping import tracking_errors
 from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController, controller_law
@@ -95,12 +96,14 @@ def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc
     encoders: the one compiled controller of the single-run loop)."""
     n_st = b.shape[0]
     nz = N_STATE + N_CTRL_STATE
-    for i in range(n_st):
+    zero = np.int64(0)      # sample 0, no encoder: typed int64 as in _run_segment's call (a literal 0
+    for i in range(n_st):   # would compile _sample a second time, for Literal[int](0))
         rk_combine(z, h, a[i], stages, i, nz, tmp)
-        u[0], u[1] = _sample(tmp[:N_STATE], 0, no_noise, 0, no_counts, h, pn, pc, tmp[N_STATE:],
+        u[0], u[1] = _sample(tmp[:N_STATE], zero, no_noise, zero, no_counts, h, pn, pc, tmp[N_STATE:],
                              ref[ref_base + int(round(2.0 * c[i]))], cc, dxc, info)
         plant_rhs(tmp[:N_STATE], u, pc, stages[i, :N_STATE])
-        stages[i, N_STATE:] = dxc
+        for m in range(N_CTRL_STATE):
+            stages[i, N_STATE + m] = dxc[m]
     rk_update(z, h, b, stages, nz)
 
 
@@ -178,9 +181,12 @@ def log_sample(row, k, period, r, s, info, u, pc):
     ``s``, the controller's ``info``, the applied inputs ``u`` (saturated) and torques, the
     errors of the true pose and the energies (:data:`COLUMN`)."""
     row[0] = k * period
-    row[_C_REF:_C_REF + 5] = r[:5]
-    row[_C_STATE:_C_STATE + 7] = s[:7]
-    row[_C_INFO:_C_INFO + N_INFO] = info
+    for j in range(5):          # (element by element: a slice copy compiles numba's shape-error
+        row[_C_REF + j] = r[j]  # messages, a tenth of the cold compile)
+    for j in range(7):
+        row[_C_STATE + j] = s[j]
+    for j in range(N_INFO):
+        row[_C_INFO + j] = info[j]
     row[_C_U] = saturate(u[0], pc.u_max)
     row[_C_U + 1] = saturate(u[1], pc.u_max)
     row[_C_U + 2], row[_C_U + 3] = drive_torques(s, u, pc)
@@ -193,9 +199,11 @@ def log_sample(row, k, period, r, s, info, u, pc):
 def log_blowup(row, k, period, z):
     """The log ``row`` of sample ``k`` of a run that diverged: the time and the state that
     left the bounds (for the report), NaN elsewhere."""
-    row[:] = math.nan
+    for j in range(row.shape[0]):
+        row[j] = math.nan
     row[0] = k * period
-    row[_C_STATE:_C_STATE + 7] = z[:7]
+    for j in range(7):
+        row[_C_STATE + j] = z[j]
 
 
 @jit_inline
@@ -227,6 +235,26 @@ def _sample(s, k, noise, cpr, counts, period, pn, pc, xc, ref, cc, dxc, info):
     counts[0] = c_r
     counts[1] = c_l
     return u_r, u_l
+
+
+# The two integrations of one control period, each compiled once on its own (not inlined into
+# _run_segment, as _sample is not): numba's inlining re-analyses the whole caller after each
+# inlined call, so one large function compiles in more than the sum of its parts. A call per
+# period costs nothing measurable next to the period's RK stages (benchmarks/bench_core.py).
+@jit
+def _plant_period(s, u, pc, h, a, b, stages, tmp, substeps):
+    """``substeps`` RK steps of ``h`` of the plant alone, the input ``u`` held (sampled mode)."""
+    for _ in range(substeps):
+        plant_step(s, u, pc, h, a, b, stages, tmp)
+
+
+@jit
+def _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u,
+                        no_noise, no_counts):
+    """``substeps`` RK steps of ``h`` of plant + controller from sample ``k`` (continuous mode)."""
+    for j in range(substeps):
+        _closed_loop_step(z, ref, 2 * (k * substeps + j), pc, pn, cc, h, a, b, c,
+                          stages, tmp, dxc, info, u, no_noise, no_counts)
 
 
 @jit
@@ -288,18 +316,37 @@ def _run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous
         if k == n_steps:
             return k + 1
         if continuous:
-            for j in range(substeps):
-                _closed_loop_step(z, ref, 2 * (k * substeps + j), pc, pn, cc, h, a, b, c,
-                                  stages, tmp, dxc, info, u, no_noise, no_counts)
+            _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u,
+                                no_noise, no_counts)
         else:
             for m in range(N_CTRL_STATE):
                 z[N_STATE + m] += period * dxc[m]
-            for _ in range(substeps):
-                plant_step(s, u, pc, h, a, b, stages, tmp)
+            _plant_period(s, u, pc, h, a, b, stages, tmp, substeps)
         if _diverged(z) or not math.isfinite(z[N_STATE]):
             log_blowup(log[k + 1], k + 1, period, z)
             return -(k + 2)
     return k1 if k1 <= n_steps else n_steps + 1
+
+
+def _segments(k, planner, run_segment, z, ref, ref_step, n_steps, segment, substeps, control_period_s, mode, tab,
+              run, noise, dist, delay, counts, queue, log, progress) -> int:
+    """The compiled segments of one run from sample ``k`` (the planner called between them);
+    returns what :func:`_run_kernel` returns."""
+    reported = 0
+    while True:
+        if planner is not None and k > 0:
+            planner.fill(k, z[:3] + noise[k, :3], z[3:5] + noise[k, 3:5], ref, ref_step, float(control_period_s))
+        rows = run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
+                            mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps,
+                            run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
+        done = rows < 0 or rows > n_steps
+        if progress is not None and (done or rows - reported >= _PROGRESS_SAMPLES):
+            reported = abs(rows) if done else rows
+            progress(reported, n_steps + 1)
+        if done:
+            break
+        k = rows
+    return rows
 
 
 def _check_positive(name, value):
@@ -441,7 +488,6 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         segment = planner.every
     else:
         segment = n_steps + 1 if progress is None else max(1, _PROGRESS_SAMPLES)
-    reported = 0
     kern = kernels(run.cc)
     run_segment = kern["_run_segment"]
     k = 0
@@ -453,19 +499,10 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                            kern["controller_eval"])
         stepper_meta = dict(model=type(stepper).__name__, slip_m=float(stepper.slip_m()))
         k = None
-    while k is not None:
-        if planner is not None and k > 0:
-            planner.fill(k, z[:3] + noise[k, :3], z[3:5] + noise[k, 3:5], ref, ref_step, float(control_period_s))
-        rows = run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
-                            mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps,
-                            run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, counts, queue, log)
-        done = rows < 0 or rows > n_steps
-        if progress is not None and (done or rows - reported >= _PROGRESS_SAMPLES):
-            reported = abs(rows) if done else rows
-            progress(reported, n_steps + 1)
-        if done:
-            break
-        k = rows
+    notice = compile_notice(run_segment) if k is not None else contextlib.nullcontext()
+    with notice:
+        rows = _segments(k, planner, run_segment, z, ref, ref_step, n_steps, segment, substeps, control_period_s,
+                         mode, tab, run, noise, dist, delay, counts, queue, log, progress) if k is not None else rows
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED
     log = log[:abs(rows)]
