@@ -8,20 +8,121 @@ kernels are inlined into their callers (``inline="always"``, at numba's IR level
 called through numba's calling convention instead, a plant right-hand side costs
 about 3.5 times as much.
 Set ``NUMBA_DISABLE_JIT=1`` to run the very same functions as pure Python.
+
+numba itself is imported only when a kernel is first needed (:func:`ready`), so that the
+commands that compile nothing (``ddmr validate``, ``ddmr schema``) start without it: until
+then :func:`jit` and :func:`jit_inline` return a :class:`Kernel`, which :func:`ready` turns
+into numba's dispatcher wherever a module holds it (and a call or an attribute of a
+:class:`Kernel` makes it ready). After :func:`ready` they return numba's dispatchers.
 """
 
 import contextlib
+import functools
 import hashlib
+import sys
 import warnings
 from pathlib import Path
 
-import numba
-from numba.core.errors import NumbaIRAssumptionWarning
+_OPTIONS = dict(cache=True, error_model="numpy")
+_KERNELS: list = []          # every Kernel made before ready(), in order
+_HOOKS: list = []            # what ready() runs once numba is imported (numba's overloads)
+_READY: list = []            # [numba] once ready()
 
-# numba's pedantic SSA check flags the variables of a function inlined twice over (a
-# controller's law, inlined through the generated dispatch of ddmr.control.protocol); the
-# code is correct (the engines' results are tested bit for bit), the warning is noise.
-warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
+
+class Kernel:
+    """A function to be compiled with numba ``options``; its dispatcher is made by
+    :func:`ready` (which a call or any dispatcher attribute triggers)."""
+
+    def __init__(self, py_func, options: dict):
+        self.py_func, self.options, self.dispatcher = py_func, options, None
+        functools.update_wrapper(self, py_func)
+
+    def __call__(self, *args, **kwargs):
+        ready()
+        return self.dispatcher(*args, **kwargs)
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name in ("py_func", "options", "dispatcher"):
+            raise AttributeError(name)
+        ready()
+        return getattr(self.dispatcher, name)
+
+    def __repr__(self) -> str:
+        return f"<ddmr kernel {self.py_func.__qualname__} (not compiled yet)>"
+
+
+class _LazyNumba:
+    """``numba`` for a module's kernels that name it (``numba.prange``): the module itself
+    once :func:`ready` has run (which puts it in the place of this stand-in)."""
+
+    def __getattr__(self, name):
+        return getattr(ready(), name)
+
+
+numba = _LazyNumba()
+
+
+def njit(**options):
+    """``numba.njit(**options)``, made when numba is imported (:func:`ready`)."""
+    def decorate(fn):
+        if _READY:
+            return _READY[0].njit(**options)(fn)
+        kernel = Kernel(fn, options)
+        _KERNELS.append(kernel)
+        return kernel
+    return decorate
+
+
+jit = njit(**_OPTIONS)
+jit_inline = njit(**_OPTIONS, inline="always")
+
+
+def on_ready(hook):
+    """Run ``hook()`` once numba is imported (now if it is): for numba's registrations
+    (``@overload``). Returns ``hook``."""
+    if _READY:
+        hook()
+    else:
+        _HOOKS.append(hook)
+    return hook
+
+
+def ready():
+    """Import numba (once) and make every :class:`Kernel` numba's dispatcher, in every module
+    (and class) that holds it; returns the numba module."""
+    if _READY:
+        return _READY[0]
+    numba_standin = globals()["numba"]
+    import numba
+    from numba.core.errors import NumbaIRAssumptionWarning
+    # numba's pedantic SSA check flags the variables of a function inlined twice over (a
+    # controller's law, inlined through the generated dispatch of ddmr.control.protocol); the
+    # code is correct (the engines' results are tested bit for bit), the warning is noise.
+    warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
+    _package_locators()
+    made = {id(k): numba.njit(**k.options)(k.py_func) for k in _KERNELS}
+    for k in _KERNELS:
+        k.dispatcher = made[id(k)]
+    _READY.append(numba)
+    for hook in _HOOKS:
+        hook()
+    _HOOKS.clear()
+    for module in list(sys.modules.values()):
+        space = getattr(module, "__dict__", None)
+        if not isinstance(space, dict):
+            continue
+        for name, value in list(space.items()):
+            if isinstance(value, Kernel):
+                space[name] = value.dispatcher
+            elif value is numba_standin:
+                space[name] = numba
+            elif isinstance(value, type) and getattr(value, "__module__", None) == module.__name__:
+                for attr, v in list(vars(value).items()):
+                    if isinstance(v, Kernel):
+                        setattr(value, attr, v.dispatcher)
+    _KERNELS.clear()
+    return numba
+
 
 def source_hash(root: Path | None = None) -> bytes:
     """SHA-256 of the ``.py`` files under ``root`` (default: the ddmr package, hashed once per
@@ -80,10 +181,6 @@ def _package_locators() -> None:
     impl._locator_classes[:0] = twins
 
 
-_package_locators()
-
-jit = numba.njit(cache=True, error_model="numpy")
-jit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
 def copies(dispatchers: dict, overrides: dict | None = None, cache_dir=None) -> dict:
@@ -99,8 +196,8 @@ def copies(dispatchers: dict, overrides: dict | None = None, cache_dir=None) -> 
     once), so a later process with the same files loads it instead of compiling; without,
     the copies are compiled afresh in each process."""
     import types
-    from pathlib import Path
 
+    numba = ready()
     spaces: dict[int, dict] = {}
     out = {}
     for name, d in dispatchers.items():
@@ -128,7 +225,7 @@ def will_compile(dispatcher) -> bool:
     """Whether calling ``dispatcher`` will compile it: nothing of it is loaded in this process
     and numba's cache holds nothing of it for this version of ddmr's sources (its index is
     stamped with :func:`source_hash`). False where that cannot be told."""
-    if dispatcher.overloads:
+    if isinstance(dispatcher, Kernel) or dispatcher.overloads:
         return False
     try:
         return not dispatcher._cache._cache_file._load_index()

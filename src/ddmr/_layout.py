@@ -10,8 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-import numba
-from numba.extending import overload
+from ._jit import njit, on_ready
 
 
 def layout(**sizes: int) -> dict[str, int]:
@@ -66,8 +65,8 @@ def unflatten(buf, base, stride, template):
     return build(template)
 
 
-@overload(unflatten, inline="always")
 def _unflatten_impl(buf, base, stride, template):
+    import numba
     ns: dict[str, Any] = {}
     count = [0]
 
@@ -86,6 +85,13 @@ def _unflatten_impl(buf, base, stride, template):
 
     exec(f"def f(buf, base, stride, template):\n    return {expr(template)}\n", ns)
     return ns["f"]
+
+
+@on_ready
+def _register_unflatten():
+    """numba's inlined :func:`unflatten` (generated per type), once numba is imported."""
+    from numba.extending import overload
+    overload(unflatten, inline="always")(_unflatten_impl)
 
 
 def strided_reader(template, stride: int, *, given: tuple[int, ...] = (), name: str = "read"):
@@ -117,7 +123,7 @@ def strided_reader(template, stride: int, *, given: tuple[int, ...] = (), name: 
     body = expr(template)
     args = "".join(f", g{i}" for i in range(len(given)))
     exec(f"def {name}(buf, base{args}):\n    return {body}\n", ns)
-    return numba.njit(inline="always", error_model="numpy")(ns[name])
+    return njit(inline="always", error_model="numpy")(ns[name])
 
 
 def kind_leaves(cc) -> tuple[int, int]:

@@ -51,6 +51,10 @@ def check_params(obj) -> None:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise TypeError(f"`{name}` must be a number [{d['unit']}], got {value!r}.")
+        gt, ge, le = d["gt"], d["ge"], d["le"]
+        if (math.isfinite(value) and (gt is None or value > gt) and (ge is None or value >= ge)
+                and (le is None or value <= le)):
+            continue                                         # (the common case, without the message)
         rules = [("finite", math.isfinite(value))]
         for key, text, ok in (("gt", ">", lambda b: value > b), ("ge", ">=", lambda b: value >= b),
                               ("le", "<=", lambda b: value <= b)):

@@ -54,11 +54,13 @@ def test_the_memory_estimate_covers_the_measured_peak(tmp_path, mode):
     grown, estimated = peak - peak_tiny, est.memory_bytes - est_tiny.memory_bytes
     assert grown <= estimated <= 1.5 * grown, (grown, estimated)
     written = sum(p.stat().st_size for p in (tmp_path / "out").glob("timeseries.*"))
-    assert written <= est.output_bytes <= 1.4 * written, (written, est)
+    # the time series is Parquet, compressed by what the signals allow (4.6 to 6.8 bytes a
+    # value measured); the estimate is its uncompressed size, 8 bytes a value
+    assert written <= est.output_bytes <= 2.0 * written, (written, est)
 
 
 def test_a_run_beyond_the_memory_bound_is_one_line_and_writes_nothing(tmp_path, capsys):
-    # 2,000 s of the continuous paper run at 1 kHz, 4 substeps: 2 M samples, ~3 GB;
+    # 2,000 s of the continuous paper run at 1 kHz, 4 substeps: 2 M samples, ~2.8 GB;
     # pretend the machine allows only 1 GB
     out = tmp_path / "res"
     limit = 10**9
@@ -71,7 +73,7 @@ def test_a_run_beyond_the_memory_bound_is_one_line_and_writes_nothing(tmp_path, 
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1, err
     assert err.startswith(f"ddmr: error: {TEMPLATE}: simulation.duration_s: 2000 s at 0.001 s per sample is "
-                          "2,000,001 samples: about 3.")
+                          "2,000,001 samples: about 2.8 GB of memory")
     assert "more than the limit of 1 GB of memory" in err
     assert list(tmp_path.iterdir()) == []
 

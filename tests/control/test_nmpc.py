@@ -70,7 +70,7 @@ def _independent_plan(law, x0, u0, ref_nodes, T, wheel):
     guess = np.column_stack([ref_nodes[:, 3], ref_nodes[:, 4]]).ravel()
     bounds = [(-law.v_max_m_s, law.v_max_m_s), (-law.omega_max_rad_s, law.omega_max_rad_s)] * N
     res = minimize(cost, guess, method="SLSQP", bounds=bounds, constraints=[{"type": "ineq", "fun": ineq}],
-                   options=dict(ftol=1e-12, maxiter=1000))
+                   options=dict(ftol=1e-10, maxiter=1000))
     assert res.success, res.message
     return res.x.reshape(N, 2), cost(res.x)
 

@@ -125,17 +125,18 @@ def _gb(n: float) -> str:
 
 
 # Peak memory per logged sample, in 8-byte values: the kernel's log, its column copy with
-# the derived signals, the noise, the metric temporaries and the writers' blocks (about 70
-# values), and the reference with its temporaries while it is sampled (about 10 values per
+# the derived signals, the noise, the metric temporaries and the writers' blocks (about 60
+# values), and the reference with its temporaries while it is sampled (about 7 values per
 # reference row: one row per sample, or one per half integrator step in continuous mode).
-# Measured on this project's 2-core machine (36 signals): 660 B/sample sampled, 1140 B/sample
-# continuous (4 substeps), over a base of 270 MB (470 MB on a first run, while LLVM
-# compiles the kernels); the constants below are above those (tests/analysis/test_run_bounds.py).
-_SAMPLE_VALUES = 74
-_REF_ROW_VALUES = 12
+# Measured on this project's 2-core machine (36 signals, Parquet written by Arrow): 450-530
+# B/sample sampled, 920 B/sample continuous (4 substeps), over a base of 240 MB (470 MB on a
+# first run, while LLVM compiles the kernels); the constants below are above those
+# (tests/analysis/test_run_bounds.py).
+_SAMPLE_VALUES = 70
+_REF_ROW_VALUES = 9
 _BASE_MEMORY = 520 * 2**20          # the interpreter, numpy, numba, and compiling the kernels
-_CSV_BYTES_PER_VALUE = 18.5         # a ".17g" number and its comma (17.4 measured)
-_PARQUET_BYTES_PER_VALUE = 8.5      # at most a float64 and its share of the metadata (4 measured)
+_CSV_BYTES_PER_VALUE = 22.0         # the shortest exact text of a float and its comma (20.7 measured)
+_PARQUET_BYTES_PER_VALUE = 8.2      # a float64 uncompressed and its share of the metadata (4.6-6.8 measured)
 
 
 def estimate_run(scenario: Scenario) -> RunEstimate:

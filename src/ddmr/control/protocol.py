@@ -54,9 +54,7 @@ import dataclasses
 import math
 from typing import Any, ClassVar, NamedTuple
 
-import numba
-from numba.extending import overload
-
+from .._jit import on_ready
 from .._params import check_params, declarations, param  # noqa: F401 (the protocol's names)
 
 #: Most state slots a velocity loop may have.
@@ -290,7 +288,8 @@ class Family:
         elif cls is self.One and getattr(k.types[1], "instance_class", None) in self.by_consts:
             parts = [self.by_consts[k.types[1].instance_class]]
         else:
-            raise numba.core.errors.TypingError(f"not the Consts of a registered {self.what}: {k}")
+            from numba.core.errors import TypingError
+            raise TypingError(f"not the Consts of a registered {self.what}: {k}")
         ns: dict[str, Any] = {}
         lines = [f"def f(k, {args}):"]
         for j, part in enumerate(parts):
@@ -371,17 +370,23 @@ def _padded(items: list[str]) -> str:
     return "(" + ", ".join(items + ["0.0"] * (N_LOOP_STATE - len(items))) + ",)"
 
 
-@overload(loop_law, inline="always")
 def _loop_law_impl(k, s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max):
     return LOOPS.dispatch(k, "law", "s, e_v, e_w, vc_dot, wc_dot, xc, pn, u_max",
                           lambda c: f"r[0], r[1], {_padded([f'r[2][{j}]' for j in range(len(c.state))])}, r[3], r[4]")
 
 
-@overload(loop_init, inline="always")
 def _loop_init_impl(k, e_v, e_w):
     return LOOPS.dispatch(k, "init", "e_v, e_w", lambda c: _padded([f"r[{j}]" for j in range(len(c.state))]))
 
 
-@overload(tracking_law, inline="always")
 def _tracking_law_impl(k, s, ref):
     return TRACKING.dispatch(k, "law", "s, ref", lambda _: "r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]")
+
+
+@on_ready
+def _register_dispatch():
+    """numba's inlined dispatch of the three (generated per type), once numba is imported."""
+    from numba.extending import overload
+    overload(loop_law, inline="always")(_loop_law_impl)
+    overload(loop_init, inline="always")(_loop_init_impl)
+    overload(tracking_law, inline="always")(_tracking_law_impl)

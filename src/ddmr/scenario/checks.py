@@ -174,7 +174,24 @@ def plant_modes(plants, *, v_max: float = 0.0, omega_max: float = 0.0) -> list[M
     """The fast eigenvalues of :func:`plant_jacobian` of each plant in ``plants`` across its
     operating speeds, each labelled (electrical or mechanical): those within a factor 2 of
     the fastest (the accepted step ``|hλ|`` varies by 15 % with the direction of ``λ``, so
-    the slower ones never bind)."""
+    the slower ones never bind).
+
+    Remembered for the last plants seen (a scenario's validation and its build ask for the
+    same plants; a sweep asks once per draw)."""
+    plants = list(plants)
+    key = (tuple((p.consts(), p.is_dc, p.is_velocity, p.n_state) for p in plants), float(v_max), float(omega_max))
+    modes = _MODES.get(key)
+    if modes is None:
+        if len(_MODES) >= 256:
+            _MODES.clear()
+        modes = _MODES[key] = _plant_modes(plants, v_max, omega_max)
+    return list(modes)
+
+
+_MODES: dict = {}
+
+
+def _plant_modes(plants, v_max: float, omega_max: float) -> list[Mode]:
     found = []
     for plant in plants:
         if plant.is_velocity:            # the kinematic unicycle: no dynamics, no modes
@@ -190,13 +207,14 @@ def plant_modes(plants, *, v_max: float = 0.0, omega_max: float = 0.0) -> list[M
             if lams is None or not np.all(np.isfinite(lams)):
                 # parameters at the edge of the floats: bound |λ| by the largest row sum
                 lams = np.array([-float(np.max(np.sum(np.abs(J), axis=2)))])
-        found += [(complex(lam), electrical) for lam in lams if abs(lam) >= 1e-9]
-    if not found:
+        lams = np.asarray(lams, dtype=complex)
+        found.append((lams[np.abs(lams) >= 1e-9], electrical))
+    if not any(lams.size for lams, _ in found):
         return []
-    fastest = max(abs(lam) for lam, _ in found)
+    fastest = max(float(np.max(np.abs(lams))) for lams, _ in found if lams.size)
     modes = {}
-    for lam, electrical in found:
-        if abs(lam) >= 0.5 * fastest:
+    for lams, electrical in found:
+        for lam in lams[np.abs(lams) >= 0.5 * fastest].tolist():     # (in the order found, as before)
             what = "the motors' electrical mode" if abs(lam) >= 0.5 * electrical else "the robot's mechanical mode"
             modes.setdefault(complex(float(f"{lam.real:.6g}"), float(f"{abs(lam.imag):.6g}")), what)
     return [Mode(rate, what) for rate, what in modes.items()]

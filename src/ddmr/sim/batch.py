@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numba
+from .._jit import numba, njit
 import numpy as np
 
 from .._jit import jit, jit_inline
@@ -48,7 +48,7 @@ _CLIM, _CU, _CTAU, _CE, _CEN = (COLUMN["command_limited"], COLUMN["u_R"], COLUMN
                                 COLUMN["electrical_energy"])
 
 
-@numba.njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def log_metrics(log, n, period, dc, u_max, late_after, capture, landing, out):
     """:data:`METRIC_KEYS` of a completed log's ``n`` rows (:func:`ddmr.sim.streaming.series_metrics`
     on its columns); ``landing``: the control step at which each payload phase starts."""
@@ -60,7 +60,7 @@ def log_metrics(log, n, period, dc, u_max, late_after, capture, landing, out):
                    u_max, late_after, capture, landing, out)
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def _batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b, c, phases, phase_steps,
                   jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, dc, u_max, windows, out, ok,
                   trace_every, traces):
@@ -300,7 +300,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
                             _lane(w, _S + ENERGY, l), _lane(w, _S + COPPER, l), phase_steps[lo + l], out[lo + l])
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def _lanes_kernel(z0, ref, n_steps, substeps, period, actuator, kind, tkind, phases, phase_steps, jumps, pn_rows,
                   cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every, traces):
     """Sampled mode, RK4, one velocity loop: groups of LANES runs in parallel over the cores.

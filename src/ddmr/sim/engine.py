@@ -17,11 +17,10 @@ import math
 import time
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import __version__
-from .._jit import compile_notice, jit, jit_inline
+from .._jit import compile_notice, jit, jit_inline, njit
 from .._layout import unflatten
 from ..control.backstepping import tracking_errors
 from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, ControllerConsts, TrackingController, controller_law
@@ -73,7 +72,7 @@ def _divergence_test():
     exec(f"def _diverged(s):\n    return not (({finite}) == 0.0{bounded})\n", ns)
     fn = ns["_diverged"]
     fn.__doc__ = _divergence_test.__doc__
-    return numba.njit(inline="always", error_model="numpy")(fn)
+    return njit(inline="always", error_model="numpy")(fn)
 
 
 _diverged = _divergence_test()

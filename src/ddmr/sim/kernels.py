@@ -66,8 +66,10 @@ def kernels(cc) -> dict:
     numba type is what counts): ddmr's own for its default type (ddmr's velocity loops,
     which share one type, under KBBC), else copies specialised on that type, cached apart
     (:func:`cache_dir`)."""
+    from .._jit import ready
     from ..control.protocol import loop_of, tracking_of
     from . import batch
+    ready()
     key = kernel_key(cc)
     if key == kernel_key(batch._CC0):
         return _specialised()

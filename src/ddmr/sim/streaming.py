@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-import numba
+from .._jit import njit
 import numpy as np
 
 from .._jit import jit_inline
@@ -158,7 +158,7 @@ def position_error(x_r, y_r, x, y):
     return math.sqrt(dx * dx + dy * dy)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def series_metrics(n, period, e_x, e_y, e_th, pe, u_r, u_l, tau_r, tau_l, limited, dc, energy, copper, u_max,
                    late_after, capture, landing, out):
     """:data:`METRIC_KEYS` of ``n`` logged samples (one per ``period`` [s]) into ``out``:
