@@ -85,7 +85,7 @@ def test_resolved_scenario_validates_and_equals_what_ran(nominal, template):
     _, out = nominal
     again = load_scenario(out / "scenario.toml")
     assert isinstance(again, Scenario)
-    assert again == load_scenario(template, ["simulation.duration_s=1.0"])
+    assert again == load_scenario(template, ["simulation.duration_s=1.0", "output.csv=true"])
     assert again.simulation.duration_s == 1.0
     assert again != load_scenario(template)
 
@@ -247,7 +247,7 @@ def _start(template, out, duration, cwd):
     return subprocess.Popen(
         [sys.executable, "-m", "ddmr.cli", "run", str(template), "--out", str(out),
          "--set", f"simulation.duration_s={duration}", "--set", "output.figures=false",
-         "--set", "output.parquet=false"],
+         "--set", "output.csv=true"],
         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
@@ -262,8 +262,8 @@ def _wait_for_writing(proc, out, timeout):
     return False
 
 
-# Measured: 200 s of simulated time takes ~2 s to simulate and ~5 s to write (30 columns,
-# 200 001 rows); 1000 s takes ~10 s to simulate. Both leave ample time to interrupt.
+# Measured: 200 s of simulated time takes ~2 s to simulate and ~0.5 s to write as Parquet and
+# CSV (36 columns, 200 001 rows); 1000 s takes ~10 s to simulate. Both leave time to interrupt.
 
 @posix_only
 def test_sigkill_while_simulating_leaves_no_results_directory(tmp_path, template):
