@@ -92,11 +92,13 @@ def main() -> None:
             env["DDMR_CACHE_DIR"] = str(work / "ddmr-cache")
             d = measure(["reproduce", "--out", str(work / "cold")], work, env)
             print(f"cold ddmr reproduce: {d['process_s']:.1f} s (its simulations, compiling included: {d['sim_s']:.1f} s)")
-        (work / "sweep.toml").write_text(SWEEP.format(base=PAPER.as_posix(), runs=args.sweep_runs))
+        # the sweep's base: the paper's payload run with the 1 kHz sampled controller (the batch
+        # engine's SIMD lanes; a continuous-mode sweep runs run by run)
+        (work / "base.toml").write_text(PAPER.read_text().replace('mode = "continuous"', 'mode = "sampled"'))
+        (work / "sweep.toml").write_text(SWEEP.format(base="base.toml", runs=args.sweep_runs))
         commands = {
             "ddmr reproduce": lambda i: ["reproduce", "--out", str(work / f"rep{i}")],
-            "ddmr run (paper payload, figures)": lambda i: ["run", str(PAPER), "--out", str(work / f"run{i}"),
-                                                             "--set", "simulation.mode=sampled"],
+            "ddmr run (paper payload, figures)": lambda i: ["run", str(PAPER), "--out", str(work / f"run{i}")],
             f"ddmr sweep ({args.sweep_runs:,} runs)": lambda i: ["sweep", str(work / "sweep.toml"),
                                                                  "--out", str(work / f"sweep{i}")],
         }
@@ -104,7 +106,7 @@ def main() -> None:
         for name, argv in commands.items():
             best = min((measure(argv(i), work, env) for i in range(args.repeat)), key=lambda d: d["process_s"])
             print(f"{name:38} {best['process_s']:9.2f} {best['wall_s']:15.2f} {best['sim_s']:16.2f} "
-                  f"{best['process_s'] / best['sim_s']:6.2f}")
+                  f"{best['process_s'] / best['sim_s']:6.2f}", flush=True)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
