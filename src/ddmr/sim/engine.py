@@ -239,7 +239,8 @@ def _sample(s, k, noise, cpr, counts, period, pn, pc, xc, ref, cc, dxc, info):
 # The two integrations of one control period, each compiled once on its own (not inlined into
 # _run_segment, as _sample is not): numba's inlining re-analyses the whole caller after each
 # inlined call, so one large function compiles in more than the sum of its parts. A call per
-# period costs nothing measurable next to the period's RK stages (benchmarks/bench_core.py).
+# period costs nothing measurable next to the period's RK stages (benchmarks/bench_batch.py, the
+# same day: 40 ms per single run, against 44 ms with them inlined).
 @jit
 def _plant_period(s, u, pc, h, a, b, stages, tmp, substeps):
     """``substeps`` RK steps of ``h`` of the plant alone, the input ``u`` held (sampled mode)."""
