@@ -524,7 +524,7 @@ def _run_data(directory: Path, scenario: dict, metrics: dict, meta: dict, signal
     name = label or scenario.get("name") or Path(directory).resolve().name
     diverged = meta["status"] == "diverged"
     return RunData(label=name, path=Path(directory), scenario=scenario, metrics=metrics, meta=meta,
-                   signals=drawn, diverged_at_s=float(signals["t"][len(signals["t"]) - 1]) if diverged else None)
+                   signals=drawn, diverged_at_s=float(signals["t"][-1]) if diverged else None)
 
 
 def written_run(directory: Path | str, scenario, result, metrics: dict, meta: dict, signals="all") -> RunData:
@@ -533,12 +533,9 @@ def written_run(directory: Path | str, scenario, result, metrics: dict, meta: di
     ``metrics`` and ``meta``), made from them in memory instead of read back: the same
     scenario (every default filled in), documents (as JSON gives them back) and signals
     (``output.signals``; the files hold the very same floats)."""
-    from .run import _names
+    from .run import _names, resolved_doc
     as_json = lambda doc: json.loads(json.dumps(doc))     # noqa: E731 (tuples as lists, as read)
-    data = scenario.model_dump(mode="json", exclude_none=True)
-    if data["trajectory"]["kind"] == "waypoints":
-        data["trajectory"].pop("file", None)            # as resolved_toml writes it
-    scenario_doc = as_json(data)
+    scenario_doc = as_json(resolved_doc(scenario))
     meta = as_json(meta)
     series = {name: result[name] for name in _names(result, signals)}
     diverged = meta["status"] == "diverged"

@@ -31,12 +31,17 @@ from .metrics import MetricSettings, run_metrics
 from .plots import run_figures
 
 
-def resolved_toml(scenario: Scenario) -> str:
-    """The scenario with every default filled in, as TOML (waypoints inline, so it stands alone)."""
+def resolved_doc(scenario: Scenario) -> dict:
+    """The scenario with every default filled in, as a document (waypoints inline, so it stands alone)."""
     data = scenario.model_dump(mode="json", exclude_none=True)
     if data["trajectory"]["kind"] == "waypoints":
         data["trajectory"].pop("file", None)
-    return tomli_w.dumps(data)
+    return data
+
+
+def resolved_toml(scenario: Scenario) -> str:
+    """:func:`resolved_doc` as TOML: a results directory's ``scenario.toml``."""
+    return tomli_w.dumps(resolved_doc(scenario))
 
 
 def divergence_reason(result: SimResult) -> str:
