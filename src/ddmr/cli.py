@@ -433,17 +433,18 @@ def _cmd_compare(args) -> int:
     return 0
 
 
-def _check_draws(checked) -> None:
-    """Every draw of a sweep, checked, with a progress bar when that takes a while."""
+def _check_draws(checked):
+    """Every draw of a sweep, checked, with a progress bar when that takes a while; the runs
+    the check built, when it keeps them (:class:`ddmr.sweep.run.BuiltRuns`)."""
     n = checked.sweep.draws * len(checked.sweep.controllers)
     if n < 20_000 or not sys.stdout.isatty():
-        checked.check_draws(parallel=True)
-        return
+        return checked.check_draws(parallel=True, keep=True)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                   TimeRemainingColumn(), transient=True) as bar:
         task = bar.add_task("checking the draws", total=None)
-        checked.check_draws(progress=lambda k, total: bar.update(task, advance=k, total=total), parallel=True)
+        return checked.check_draws(progress=lambda k, total: bar.update(task, advance=k, total=total),
+                                   parallel=True, keep=True)
 
 
 def _formats(text: str) -> tuple[str, ...]:

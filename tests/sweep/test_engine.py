@@ -2,6 +2,7 @@
 chunks a pure function of their arguments, runs grouped by what a batch must share, the
 tables streamed and the figures' memory bounded, the estimate against a real sweep."""
 
+import dataclasses
 import itertools
 import json
 import shutil
@@ -216,3 +217,73 @@ def test_a_waypoint_base_sweeps(tmp_path, capsys):
                                      '"trajectory.speed_m_s" = { dist = "choice", values = [0.4, 0.5] }\n')
     assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")]) == 0, capsys.readouterr().err
     assert "points_m" in (tmp_path / "o" / "base_scenario.toml").read_text()     # the base stands alone
+
+
+@pytest.mark.parametrize("base, sweep", [(BASE, SWEEP), (BASE, GROUPED)], ids=["continuous-and-grid", "grouped"])
+def test_the_runs_the_check_built_are_simulated_not_built_again(tmp_path, monkeypatch, capsys, base, sweep):
+    """A new sweep simulates the very runs its check of the draws built (in this process or in
+    worker processes); they are those a chunk builds from its arguments, and give the same
+    files bit for bit as a sweep that builds every chunk again (a resumed one)."""
+    import pickle
+
+    import ddmr.sweep.run as run
+    from ddmr.sweep.check import load_checked
+    from ddmr.sweep.run import build_runs
+    (tmp_path / "base.toml").write_text(base)
+    (tmp_path / "s.toml").write_text(sweep)
+    checked = load_checked(tmp_path / "s.toml", chunk_size=4)
+    n = checked.sweep.draws
+    values = {k: c.take(0, n) for k, c in checked.columns.items()}
+    kept = checked.check_draws(keep=True)
+    for loop in checked.sweep.controllers:
+        rebuilt = build_runs(checked.resolved, loop, values, first=0, count=n)
+        assert [key for key, _ in kept.take(loop, 0, n)] == [run.batch_key(s, spec) for s, spec in rebuilt]
+        assert [pickle.dumps(spec) for _, spec in kept.take(loop, 0, n)] == [pickle.dumps(spec) for _, spec in rebuilt]
+
+    def built_again(*a, **k):
+        raise AssertionError("a chunk was built again")
+
+    import concurrent.futures
+    pools, futures = [], []
+
+    class pool(concurrent.futures.ProcessPoolExecutor):
+        def __init__(self, workers, **kw):
+            pools.append(workers)
+            super().__init__(workers, **kw)
+
+        def submit(self, *a, **k):
+            futures.append(super().submit(*a, **k))
+            return futures[-1]
+
+    files = {}
+    for how in ("here", "workers", "rebuilt"):
+        with monkeypatch.context() as mp:
+            if how != "rebuilt":
+                mp.setattr(sweep_report, "build_runs", built_again)
+            if how == "workers":
+                mp.setattr(run, "PARALLEL_CHECKS", 2)
+                mp.setattr(run.os, "cpu_count", lambda: 2)
+                mp.setattr(concurrent.futures, "ProcessPoolExecutor", pool)
+            if how == "rebuilt":
+                mp.setattr(run, "KEEP_BUILT_RUNS", 0)      # (nothing kept: each chunk builds its runs)
+            out = tmp_path / how
+            assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(out), "--chunk-size", "3"]) == 0, \
+                capsys.readouterr().err
+        files[how] = {p.name: p.read_bytes() for p in sorted((out / "chunks").iterdir())}
+        files[how]["runs.csv"] = (out / "runs.csv").read_bytes()
+    assert pools == [2] and futures and all(f.exception() is None for f in futures)   # (checked in the workers)
+    assert files["here"] == files["workers"] == files["rebuilt"]
+
+
+def test_runs_built_from_another_base_are_not_used(tmp_path):
+    from ddmr.sweep.check import load_checked
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "s.toml").write_text(SWEEP)
+    checked = load_checked(tmp_path / "s.toml", chunk_size=4)
+    kept = checked.check_draws(keep=True)
+    other = dataclasses.replace(kept, base=kept.base.replace("1.0", "1.5", 1))
+    for built, used in ((kept, True), (other, False)):
+        state, _ = sweep_report.prepare(tmp_path / f"o{used}", checked.sweep, checked.resolved, chunk_size=4,
+                                        check=lambda b=built: b, columns=checked.columns)
+        assert (state.built is built) is used
+        state.close()

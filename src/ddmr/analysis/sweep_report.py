@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import io
 import itertools
@@ -56,7 +57,7 @@ from .. import __version__
 from ..control.protocol import loop_title
 from ..sim.batch import METRIC_KEYS
 from ..sweep.budget import ENVELOPE_RUNS, ENVELOPE_VALUES, SCATTER_RUNS
-from ..sweep.run import TRACE_PERIOD_S, build_runs, simulate_runs
+from ..sweep.run import TRACE_PERIOD_S, BuiltRuns, build_runs, simulate_runs
 from ..sweep.spec import Column, Fixed, Seed, Sweep, draw_columns, parse_sweep
 from .outputs import atomic_file, output_directory, read_manifest
 
@@ -177,6 +178,7 @@ class SweepState:
     notes: list = dataclasses.field(default_factory=list)    # what the check did, one line each
     lock_fd: int | None = None
     _columns: dict | None = None
+    built: BuiltRuns | None = None  # the runs the draws' check built, for :func:`compute` to simulate
 
     @property
     def columns(self) -> dict[str, Column]:
@@ -255,7 +257,9 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
     """Create the sweep directory with the resolved sweep, base and fingerprint, at once.
 
     ``check()`` runs once the directory is claimed and before anything is written (the
-    draws' validation): if it raises, nothing is left. Returns the :class:`SweepState`
+    draws' validation): if it raises, nothing is left. It may return the runs it built
+    (:class:`~ddmr.sweep.run.BuiltRuns`): :func:`compute` then simulates those, if they
+    were built from the base exactly as stored. Returns the :class:`SweepState`
     (holding the directory's lock; the sweep is read back as stored, so a new sweep and a
     resumed one compute from the same documents) and the :class:`~.outputs.Target`.
     ``columns``: the draws of ``sweep``, if they are made already.
@@ -263,11 +267,11 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
     sweep_doc, base_doc = stored_documents(sweep, resolved)
     fp = fingerprint(sweep_doc, base_doc)
     stored = parse_sweep(sweep_doc, source="sweep.toml")
-    fd = None
+    fd = built = None
     try:
         with output_directory(directory, kind="sweep", force=force, patterns=SWEEP_PATTERNS) as target:
             if check is not None:
-                check()
+                built = check()
             tmp = target.tmp
             fd = _take_lock(tmp / _LOCK, str(directory), "--out")
             (tmp / "chunks").mkdir()
@@ -282,8 +286,10 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
         if fd is not None:
             os.close(fd)
         raise
+    if built is not None and (columns is None or built.base != BuiltRuns.canonical(base_doc)):
+        built = None                 # not built from these very documents: compute builds its own
     state = SweepState(Path(target.path), target.shown, stored, base_doc, fp, chunk_size, lock_fd=fd,
-                       _columns=columns)
+                       _columns=columns, built=built)
     return state, target
 
 
@@ -508,9 +514,14 @@ def compute(state: SweepState, *, progress=None, scheduler: str | None = None) -
         if progress is not None:
             progress(stop - start)
 
+    built, state.built = state.built, None      # (held no longer than needed)
     if scheduler is None:
         for loop, start, stop in jobs:
-            store(loop, start, stop, compute_chunk(state.resolved, loop, start, stop, values(start, stop)))
+            if built is not None:
+                res = simulate_runs(built.take(loop, start, stop), trace_period_s=TRACE_PERIOD_S)
+            else:
+                res = compute_chunk(state.resolved, loop, start, stop, values(start, stop))
+            store(loop, start, stop, res)
         return done
     from dask.distributed import Client, as_completed
     pending = iter(jobs)
@@ -705,18 +716,21 @@ def _numeric(col: Column) -> bool:
 
 def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, columns: dict[str, Column],
              n: int, law: str = "KBBC") -> None:
-    """The sweep's figures; ``law``: the title of the base scenario's tracking law."""
+    """The sweep's figures, drawn in parallel (:func:`ddmr.analysis.plots.draw`); ``law``:
+    the title of the base scenario's tracking law."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from . import plots
     from .metrics import METRIC_UNITS
     directory.mkdir(exist_ok=True)
 
     def save(fig, name):
         atomic_file(directory / name, lambda p: fig.savefig(p, dpi=110, format="png"))
         plt.close(fig)
+        return [directory / name]
 
-    for key in KEY_METRICS:
+    def distribution(key):
         fig, ax = plt.subplots(figsize=(7.0, 3.6))
         every = np.concatenate([m[key][np.isfinite(m[key])] for m in per_loop.values()])
         bins = np.histogram_bin_edges(every, bins=40) if every.size else 40
@@ -734,31 +748,34 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
             ax.text(0.5, 0.5, "no run has this metric (e.g. none captured the path)",
                     ha="center", va="center", transform=ax.transAxes)
         fig.tight_layout()
-        save(fig, f"dist_{key}.png")
-    # the p5-p95 envelope of the position error over time, over an evenly spaced subset
-    fig, ax = plt.subplots(figsize=(8.0, 3.8))
-    shown = 0
-    for loop, (tr, t) in traces.items():
-        shown = tr.shape[0]
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)       # a time with no run left
-            p5, p50, p95 = (np.nanpercentile(tr, q, axis=0) for q in (5, 50, 95))
-        line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"{law} + {loop_title(loop)}, median")
-        ax.fill_between(t, np.maximum(p5, 1e-7), np.maximum(p95, 1e-7), color=line.get_color(), alpha=0.25,
-                        label=f"{law} + {loop_title(loop)}, p5-p95")
-    ax.axhline(0.05, color="0.3", ls="--", lw=0.8, label="capture radius 5 cm")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("position error [m]")
-    over = f"{shown} runs" if shown == n else f"{shown} of {n} runs (evenly spaced)"
-    ax.set_title(f"Position error over {over}: median and p5-p95 band, per controller")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    save(fig, "envelope_position_error.png")
-    # each key metric against each swept parameter (at most SCATTER_RUNS runs per controller)
+        return save(fig, f"dist_{key}.png")
+
+    def envelope():
+        """The p5-p95 envelope of the position error over time, over an evenly spaced subset."""
+        fig, ax = plt.subplots(figsize=(8.0, 3.8))
+        shown = 0
+        for loop, (tr, t) in traces.items():
+            shown = tr.shape[0]
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)       # a time with no run left
+                p5, p50, p95 = (np.nanpercentile(tr, q, axis=0) for q in (5, 50, 95))
+            line, = ax.semilogy(t, np.maximum(p50, 1e-7), label=f"{law} + {loop_title(loop)}, median")
+            ax.fill_between(t, np.maximum(p5, 1e-7), np.maximum(p95, 1e-7), color=line.get_color(), alpha=0.25,
+                            label=f"{law} + {loop_title(loop)}, p5-p95")
+        ax.axhline(0.05, color="0.3", ls="--", lw=0.8, label="capture radius 5 cm")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("position error [m]")
+        over = f"{shown} runs" if shown == n else f"{shown} of {n} runs (evenly spaced)"
+        ax.set_title(f"Position error over {over}: median and p5-p95 band, per controller")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        return save(fig, "envelope_position_error.png")
+
     pick = subset(n, SCATTER_RUNS)
-    swept = [k for k, d in sweep.parameters.items() if not isinstance(d, (Fixed, Seed)) and _numeric(columns[k])]
-    for i, key in enumerate(swept):
+
+    def against(i, key):
+        """Each key metric against swept parameter ``key`` (at most SCATTER_RUNS runs per controller)."""
         col = columns[key]
         x = np.asarray(col.data[pick]) if col.values is None else np.asarray(col.values, dtype=float)[col.data[pick]]
         fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
@@ -772,7 +789,11 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         runs = "" if pick.size == n else f" ({pick.size} of {n} runs)"
         fig.suptitle(f"Metrics against {key}, per controller{runs}")
         fig.tight_layout()
-        save(fig, f"vs_{i:02d}_{re.sub(r'[^A-Za-z0-9_]+', '_', key).strip('_')}.png")
+        return save(fig, f"vs_{i:02d}_{re.sub(r'[^A-Za-z0-9_]+', '_', key).strip('_')}.png")
+
+    swept = [k for k, d in sweep.parameters.items() if not isinstance(d, (Fixed, Seed)) and _numeric(columns[k])]
+    plots.draw([functools.partial(distribution, key) for key in KEY_METRICS] + [envelope]
+               + [functools.partial(against, i, key) for i, key in enumerate(swept)])
 
 
 def summary_table(summary: dict) -> str:

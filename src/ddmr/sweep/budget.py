@@ -1,13 +1,14 @@
 """What a sweep will cost, estimated before anything is drawn or created, and its bounds.
 
 The estimate counts the runs (grid points x ``runs`` x controllers), the memory the
-sweep holds at its peak (the draws, their check, one chunk of runs being simulated, the
-metrics of every run while the tables and figures are made) and the bytes it writes
+sweep holds at its peak (the draws, their check, the runs the check built and keeps, one
+chunk of runs being simulated, the metrics of every run while the tables and figures are
+made) and the bytes it writes
 (the chunks, with each run's position-error trace every 50 ms; ``runs.csv``;
 ``runs.parquet``; the figures). A sweep past :data:`MAX_RUNS`, :data:`MAX_MEMORY_BYTES`
 or :data:`MAX_DISK_BYTES`, or needing more disk than is free, is refused with the
 estimate. The estimates are upper bounds within a few tens of percent for the usual
-numeric draws (``tests/sweep/test_budget.py`` holds them to a real sweep).
+numeric draws (``tests/sweep/test_engine.py`` holds them to a real sweep).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import math
 import os
 
 from ..sim.batch import METRIC_KEYS
-from .run import MAX_CHECK_WORKERS, PARALLEL_CHECKS
+from .run import BUILT_RUN_BYTES, KEEP_BUILT_RUNS, MAX_CHECK_WORKERS, PARALLEL_CHECKS
 from .spec import Choice, Fixed, Grid, Normal, Sweep, Uniform
 
 #: Most runs a sweep may simulate (draws x controllers).
@@ -117,6 +118,7 @@ def estimate(sweep: Sweep, resolved: dict, *, chunk_size: int) -> Estimate:
     memory = {
         "draws": n * 8 * len(drawn),
         "checking the draws": n * 8 * 3 * len(sweep.parameters),
+        "the runs the check built": (runs if runs <= KEEP_BUILT_RUNS else 0) * BUILT_RUN_BYTES,
         "a chunk": chunk * (SPEC_BYTES + 3 * 8 * samples + 8 * n_metrics),
         "the metrics of every run": runs * 8 * n_metrics,
         "checking the draws in worker processes": (

@@ -37,9 +37,10 @@ class CheckedSweep:
     estimate: budget.Estimate
     columns: dict[str, Column]
 
-    def check_draws(self, progress=None, *, parallel: bool = False) -> None:
-        check_draws(self.sweep, self.resolved, self.columns, source=self.source, progress=progress,
-                    parallel=parallel)
+    def check_draws(self, progress=None, *, parallel: bool = False, keep: bool = False):
+        """:func:`ddmr.sweep.run.check_draws`: ``None``, or with ``keep`` the runs it built."""
+        return check_draws(self.sweep, self.resolved, self.columns, source=self.source, progress=progress,
+                           parallel=parallel, keep=keep)
 
 
 def load_checked(path: Path | str, *, chunk_size: int, data: dict | None = None,

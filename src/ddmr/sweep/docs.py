@@ -87,7 +87,7 @@ def markdown() -> str:
             "the sweep file's keys and values; the number of runs; the base scenario; the memory and",
             "disk the sweep needs (estimated); every key path against the resolved base; and the",
             "scenario of every draw with every controller (each distinct combination of drawn values",
-            f"once per controller, about 0.15 ms a check; from {2 * PARALLEL_CHECKS:,} checks on, in up to "
+            f"once per controller, about 1 ms a check on a 2-core machine; from {2 * PARALLEL_CHECKS:,} checks on, in up to "
             f"{MAX_CHECK_WORKERS} worker processes).",
             "Every problem is one line, `ddmr: error: FILE: ...`, exit status 2,",
             "and nothing is created: `ddmr sweep` claims its `--out` first (an unwritable or refused",

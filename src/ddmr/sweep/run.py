@@ -40,11 +40,17 @@ BATCH_SHARED = ("simulation.duration_s", "simulation.control_period_s", "simulat
 #: How many invalid draws a message lists before "... and N more".
 SHOWN_PROBLEMS = 10
 #: From this many checks of draws on (distinct combinations x controllers), per worker
-#: process, the draws are checked in worker processes ...
-PARALLEL_CHECKS = 25_000
+#: process, the draws are checked in worker processes (a worker takes about as long to
+#: start as 1,500 checks) ...
+PARALLEL_CHECKS = 4_000
 #: ... at most this many (each imports ddmr: about 150 MB and 1.5 s).
 MAX_CHECK_WORKERS = 8
 _CHECK_BLOCK = 2_000
+#: When the draws need at most this many checks, the runs the check built are kept for the
+#: sweep to simulate instead of being built again (:class:`BuiltRuns`) ...
+KEEP_BUILT_RUNS = 50_000
+#: ... each taking about this much memory: its spec and its batch key (measured: 2.7 kB) [bytes].
+BUILT_RUN_BYTES = 3_500
 
 
 def _copy_tree(node):
@@ -85,8 +91,15 @@ def resolve_base(base: dict, *, source: str = "base scenario", base_dir: Path | 
 def run_doc(resolved: dict, loop: str, assignments) -> dict:
     """The scenario document of one run: ``resolved`` with ``(parts, value)`` assignments
     applied, then the velocity loop ``loop`` (``none``, ideal velocity tracking, with the
-    wheels it drives: ``actuator.kind = "velocity"``)."""
-    doc = _copy_tree(resolved)
+    wheels it drives: ``actuator.kind = "velocity"``).
+
+    The sections it changes are copies; the others are ``resolved``'s own (read, never
+    written: validation does not change its input)."""
+    assignments = list(assignments)
+    doc = dict(resolved)
+    for section in {"controller", "actuator", *(parts[0] for parts, _ in assignments)}:
+        if section in doc:
+            doc[section] = _copy_tree(doc[section])
     for parts, value in assignments:
         set_key(doc, parts, value)
     doc.setdefault("controller", {})["velocity_loop"] = loop
@@ -123,8 +136,9 @@ def build_runs(resolved: dict, loop: str, values: dict[str, list], *, first: int
 
 
 def simulate_runs(runs: list, *, trace_period_s: float = 0.0) -> dict[str, np.ndarray]:
-    """:func:`ddmr.sim.batch.simulate_batch` of ``runs`` (``(scenario, spec)`` pairs),
-    one batch per group of runs that share what a batch must share, in their order.
+    """:func:`ddmr.sim.batch.simulate_batch` of ``runs`` (``(scenario, spec)`` pairs, or
+    ``(batch_key(scenario, spec), spec)`` pairs as :class:`BuiltRuns` keeps them), one
+    batch per group of runs that share what a batch must share, in their order.
 
     With ``trace_period_s > 0`` also ``"position_error_trace"`` (N, T), every
     ``round(trace_period_s / control_period_s)`` samples, NaN-padded where a group's
@@ -132,7 +146,8 @@ def simulate_runs(runs: list, *, trace_period_s: float = 0.0) -> dict[str, np.nd
     """
     groups: dict[str, list[int]] = {}
     for j, (scenario, spec) in enumerate(runs):
-        groups.setdefault(batch_key(scenario, spec), []).append(j)
+        key = scenario if isinstance(scenario, str) else batch_key(scenario, spec)
+        groups.setdefault(key, []).append(j)
     n = len(runs)
     out = {k: np.full(n, np.nan) for k in METRIC_KEYS}
     out["ok"] = np.zeros(n, dtype=np.bool_)
@@ -211,64 +226,101 @@ def _shown(key: str, value) -> str:
     return f"{key} = {text if len(text) <= 60 else text[:57] + '...'}"
 
 
-def _check_block(resolved: dict, loops: list[str], keys: list[str], block: list[tuple[int, dict]]) -> list:
+def _check_block(resolved: dict, loops: list[str], keys: list[str], block: list[tuple[int, dict]],
+                 keep: bool = False) -> tuple[list, dict | None]:
     """``(u, {loop: problems})`` for each distinct combination ``(u, values)`` of ``block``
-    that some controller cannot run (a pure function: it runs in worker processes too)."""
+    that some controller cannot run, and with ``keep`` the runs built, ``{loop: [(batch
+    key, spec), ...]}`` in block order (a pure function: it runs in worker processes too)."""
     parts = {k: parse_key(k) for k in keys}
     out = []
+    built = {loop: [] for loop in loops} if keep else None
     for u, values in block:
         per_loop = {}
         for loop in loops:
             try:
-                validate_and_build(run_doc(resolved, loop, [(parts[k], v) for k, v in values.items()]), source="")
+                scenario, spec = validate_and_build(run_doc(resolved, loop, [(parts[k], v) for k, v in values.items()]),
+                                                    source="")
             except ScenarioError as exc:
                 per_loop[loop] = [p.removeprefix(": ") for p in exc.problems]
+                continue
+            if keep:
+                built[loop].append((batch_key(scenario, spec), spec))
         if per_loop:
             out.append((u, per_loop))
-    return out
+    return out, built
 
 
-def _check_all(resolved, loops, keys, combos, progress, parallel: bool) -> list:
+def _check_all(resolved, loops, keys, combos, progress, parallel: bool, keep: bool) -> tuple[list, dict | None]:
     """:func:`_check_block` over ``combos``; with ``parallel``, in worker processes when
-    there are many (and here if they cannot start)."""
+    there are many (and here if they cannot start). Returns what it found and, with
+    ``keep`` and at most :data:`KEEP_BUILT_RUNS` checks, the runs built (else ``None``)."""
     checks = len(combos) * len(loops)
     workers = min(os.cpu_count() or 1, MAX_CHECK_WORKERS, checks // PARALLEL_CHECKS) if parallel else 0
+    keep = keep and checks <= KEEP_BUILT_RUNS
+    size = min(_CHECK_BLOCK, -(-len(combos) // (4 * workers))) if workers >= 2 else _CHECK_BLOCK  # (balanced)
+    blocks = [combos[lo:lo + size] for lo in range(0, len(combos), size)]
+    results: list = [None] * len(blocks)
     if workers >= 2:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
         from concurrent.futures.process import BrokenProcessPool
-        found = []
         try:
             # spawned, not forked: a fork would copy the locks of the parent's threads (numba's, rich's)
             with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = {pool.submit(_check_block, resolved, loops, keys, combos[lo:lo + _CHECK_BLOCK]):
-                           min(_CHECK_BLOCK, len(combos) - lo) for lo in range(0, len(combos), _CHECK_BLOCK)}
+                futures = {pool.submit(_check_block, resolved, loops, keys, block, keep): i
+                           for i, block in enumerate(blocks)}
                 for future in as_completed(futures):
-                    found += future.result()
+                    results[futures[future]] = future.result()
                     if progress is not None:
-                        progress(futures[future], len(combos))
-            return found
+                        progress(len(blocks[futures[future]]), len(combos))
         except (BrokenProcessPool, OSError):
-            pass                     # e.g. a __main__ that a worker cannot import: check here
-    found = []
-    for lo in range(0, len(combos), _CHECK_BLOCK):
-        found += _check_block(resolved, loops, keys, combos[lo:lo + _CHECK_BLOCK])
-        if progress is not None:
-            progress(len(combos[lo:lo + _CHECK_BLOCK]), len(combos))
-    return found
+            results = [None] * len(blocks)    # e.g. a __main__ that a worker cannot import: check here
+    for i, block in enumerate(blocks):
+        if results[i] is None:
+            results[i] = _check_block(resolved, loops, keys, block, keep)
+            if progress is not None:
+                progress(len(block), len(combos))
+    found = [f for block_found, _ in results for f in block_found]
+    if not keep or found:
+        return found, None
+    return found, {loop: [run for _, built in results for run in built[loop]] for loop in loops}
+
+
+@dataclasses.dataclass(frozen=True)
+class BuiltRuns:
+    """The runs :func:`check_draws` built, kept so that a sweep simulates them without
+    building them again: for each controller, ``(batch key, spec)`` of each distinct
+    combination of drawn values (:func:`simulate_runs` takes them as they are)."""
+
+    base: str                       # the resolved base scenario they were built from (canonical JSON)
+    combination: np.ndarray         # (N,): the distinct combination each draw drew
+    runs: dict[str, list]
+
+    @staticmethod
+    def canonical(resolved: dict) -> str:
+        return json.dumps(resolved, sort_keys=True, separators=(",", ":"))
+
+    def take(self, loop: str, start: int, stop: int) -> list:
+        """The built runs ``start .. stop-1`` with velocity loop ``loop``."""
+        runs = self.runs[loop]
+        return [runs[u] for u in self.combination[start:stop].tolist()]
 
 
 def check_draws(sweep: Sweep, resolved: dict, columns: dict[str, Column], *, source: str,
-                progress=None, parallel: bool = False) -> None:
+                progress=None, parallel: bool = False, keep: bool = False) -> BuiltRuns | None:
     """Validate the scenario of every draw with every controller, before anything runs.
 
     Each distinct combination of drawn values is validated once per controller (a grid or
-    a choice costs one check per value, a continuous draw one per run: about 0.15 ms per
-    check; with ``parallel``, from :data:`PARALLEL_CHECKS` checks per worker on, in up to
+    a choice costs one check per value, a continuous draw one per run: about 1 ms per
+    check on a 2-core machine; with ``parallel``, from :data:`PARALLEL_CHECKS` checks per worker on, in up to
     :data:`MAX_CHECK_WORKERS` processes, as the command line does). ``ScenarioError``
     lists the invalid draws, one line each, in run order: the draw, the values it drew
     that the problems concern, the problems; the first :data:`SHOWN_PROBLEMS` of them,
     then ``... and N more``. ``progress(k, total)`` is called as combinations are checked.
+
+    With ``keep``, returns the runs the check built (:class:`BuiltRuns`) when there are at
+    most :data:`KEEP_BUILT_RUNS` (otherwise ``None``): the sweep then simulates those
+    objects instead of validating and building each draw a second time.
     """
     n = sweep.draws
     keys = list(columns)
@@ -280,9 +332,9 @@ def check_draws(sweep: Sweep, resolved: dict, columns: dict[str, Column], *, sou
     else:
         first, inverse = np.zeros(1, dtype=np.int64), np.zeros(n, dtype=np.int64)
     combos = [(u, {k: columns[k].take(i, i + 1)[0] for k in keys}) for u, i in enumerate(first.tolist())]
-    found = _check_all(resolved, list(sweep.controllers), keys, combos, progress, parallel)
+    found, built = _check_all(resolved, list(sweep.controllers), keys, combos, progress, parallel, keep)
     if not found:
-        return
+        return None if built is None else BuiltRuns(BuiltRuns.canonical(resolved), inverse, built)
     bad: dict[int, tuple[str, str]] = {}     # distinct combination -> (what it drew, its problems)
     for u, per_loop in found:
         values = combos[u][1]
