@@ -7,7 +7,7 @@ batch engine (:func:`ddmr.sim.batch.simulate_batch`). The ratio is the command's
 run has compiled the kernels); ``--cold`` first empties a private numba cache, so that the
 first command compiles.
 
-    python benchmarks/bench_end_to_end.py [--repeat 3] [--sweep-runs 10000] [--cold]
+    python benchmarks/bench_end_to_end.py [--repeat 3] [--sweep-runs 10000] [--cold] [--only sweep]
 """
 
 from __future__ import annotations
@@ -83,6 +83,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sweep-runs", type=int, default=10_000)
     ap.add_argument("--cold", action="store_true", help="first empty a private numba cache and time that run")
+    ap.add_argument("--only", nargs="+", choices=("reproduce", "run", "sweep"), help="time only these commands")
     args = ap.parse_args()
     env = dict(os.environ)
     work = Path(tempfile.mkdtemp(prefix="ddmr-bench-"))
@@ -102,6 +103,8 @@ def main() -> None:
             f"ddmr sweep ({args.sweep_runs:,} runs)": lambda i: ["sweep", str(work / "sweep.toml"),
                                                                  "--out", str(work / f"sweep{i}")],
         }
+        if args.only:
+            commands = {name: argv for name, argv in commands.items() if name.split()[1] in args.only}
         print(f"{'command':38} {'wall [s]':>9} {'in-process [s]':>15} {'simulations [s]':>16} {'ratio':>6}")
         for name, argv in commands.items():
             best = min((measure(argv(i), work, env) for i in range(args.repeat)), key=lambda d: d["process_s"])
