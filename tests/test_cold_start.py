@@ -50,3 +50,13 @@ def test_commands_that_compile_nothing_import_no_numba_matplotlib_or_plotly(argv
             "print([m for m in ('numba', 'matplotlib', 'plotly', 'pyarrow') if m in sys.modules], rc)" % argv)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.stdout.strip().splitlines()[-1] == "[] 0", (res.stdout[-500:], res.stderr[-500:])
+
+
+def test_python_m_ddmr_is_the_ddmr_command():
+    from importlib import resources
+    scenario = str(resources.files("ddmr") / "scenarios" / "paper_nominal_pid.toml")
+    res = subprocess.run([sys.executable, "-m", "ddmr", "validate", scenario], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0 and "ok" in res.stdout.lower(), (res.stdout[-500:], res.stderr[-500:])
+    bad = subprocess.run([sys.executable, "-m", "ddmr", "nonsense"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr[-500:]

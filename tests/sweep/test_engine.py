@@ -130,7 +130,7 @@ def test_draws_are_made_once_and_tables_streamed_in_blocks(swept, tmp_path, monk
     assert calls == [6]
     whole = (done / "runs.csv").read_bytes()
     assert (d / "runs.csv").read_bytes() == whole
-    pq = pytest.importorskip("pyarrow.parquet")
+    import pyarrow.parquet as pq
     table = pq.read_table(d / "runs.parquet")
     assert table.num_rows == 12 and table.column("run").to_pylist() == list(range(6)) * 2
     lines = [line.split(",") for line in whole.decode().splitlines()]
@@ -172,8 +172,7 @@ def test_the_estimate_bounds_what_a_sweep_writes(opened):
     csv = (d / "runs.csv").stat().st_size
     assert chunks <= est.disk["chunks"] <= 3 * chunks
     assert csv <= est.disk["runs.csv"] <= 3 * csv
-    if (d / "runs.parquet").exists():
-        assert (d / "runs.parquet").stat().st_size <= est.disk["runs.parquet"] + 20_000
+    assert (d / "runs.parquet").stat().st_size <= est.disk["runs.parquet"] + 20_000
 
 
 GROUPED = """scenario = "base.toml"

@@ -3,8 +3,8 @@
 Two kinds of directory are understood:
 
 - a run directory, as ``ddmr run`` writes it: ``scenario.toml``, ``metadata.json``,
-  ``metrics.json``, ``timeseries.csv`` (and ``timeseries.parquet``, read first when
-  pyarrow is installed);
+  ``metrics.json`` and ``timeseries.parquet`` and/or ``timeseries.csv`` (the Parquet
+  read first);
 - a reproduction, as ``ddmr reproduce`` writes it: ``metrics.json`` with the paper's
   ``claims`` and one run directory per run under ``runs/``.
 
@@ -364,12 +364,9 @@ def _named(path: Path, header: list[str], values: np.ndarray) -> dict[str, np.nd
     return out
 
 
-def _read_parquet(path: Path) -> dict[str, np.ndarray] | None:
-    """The drawn columns of ``timeseries.parquet``; None if pyarrow is not installed."""
-    try:
-        import pyarrow.parquet as pq
-    except ImportError:
-        return None
+def _read_parquet(path: Path) -> dict[str, np.ndarray]:
+    """The drawn columns of ``timeseries.parquet``."""
+    import pyarrow.parquet as pq
     try:
         pf = pq.ParquetFile(path)
         names = pf.schema_arrow.names

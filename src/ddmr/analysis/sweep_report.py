@@ -602,12 +602,7 @@ def assemble(state: SweepState) -> dict:
         parts = [_load(p, (*METRIC_KEYS, "ok"), state.shown) for _, _, p in files[loop]]
         per_loop[loop] = {k: np.concatenate([p[k] for p in parts]) for k in (*METRIC_KEYS, "ok")}
     atomic_file(directory / "runs.csv", lambda p: _write_csv(p, per_loop, columns, n))
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        atomic_file(directory / "runs.parquet", lambda p: _write_parquet(p, per_loop, columns, n))
+    atomic_file(directory / "runs.parquet", lambda p: _write_parquet(p, per_loop, columns, n))
     summary = {loop: _summary(m) for loop, m in per_loop.items()}
     atomic_file(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
     pick = subset(n, envelope_runs(n, state))
