@@ -12,7 +12,7 @@ from ..scenario.docs import _default, _type_name
 from ..scenario.keys import EXAMPLES
 from . import budget
 from .check import SWEEP_MARKERS
-from .run import BATCH_SHARED, MAX_CHECK_WORKERS, PARALLEL_CHECKS, SHOWN_PROBLEMS, TRACE_PERIOD_S
+from .run import BATCH_SHARED, BUILT_RUN_BYTES, KEEP_BUILT_RUNS, MAX_CHECK_WORKERS, PARALLEL_CHECKS, SHOWN_PROBLEMS, TRACE_PERIOD_S
 from .spec import DISTRIBUTIONS, FORBIDDEN_KEYS, Sweep
 
 
@@ -88,7 +88,9 @@ def markdown() -> str:
             "disk the sweep needs (estimated); every key path against the resolved base; and the",
             "scenario of every draw with every controller (each distinct combination of drawn values",
             f"once per controller, about 1 ms a check on a 2-core machine; from {2 * PARALLEL_CHECKS:,} checks on, in up to "
-            f"{MAX_CHECK_WORKERS} worker processes).",
+            f"{MAX_CHECK_WORKERS} worker processes). `ddmr sweep` then simulates the very runs the check",
+            f"built, not built again (up to {KEEP_BUILT_RUNS:,} checks; a larger sweep builds each chunk's runs",
+            "as it goes).",
             "Every problem is one line, `ddmr: error: FILE: ...`, exit status 2,",
             "and nothing is created: `ddmr sweep` claims its `--out` first (an unwritable or refused",
             "directory is said before the draws are checked) and writes nothing until they all pass.",
@@ -103,7 +105,8 @@ def markdown() -> str:
             "one is refused with the estimate:", "",
             f"- at most {budget.MAX_RUNS:,} runs (grid points x `runs` x controllers);",
             f"- at most {size(budget.MAX_MEMORY_BYTES)} of memory: the draws (8 bytes per draw and drawn key), "
-            "their check (and its worker processes, about 200 MB each), one chunk being simulated (about "
+            "their check (and its worker processes, about 200 MB each), the runs it built and keeps (about "
+            f"{size(BUILT_RUN_BYTES)} each), one chunk being simulated (about "
             f"{size(budget.SPEC_BYTES)} per run and its trace), the metrics of every run while the tables "
             "and figures are made, the figures' runs;",
             f"- at most {size(budget.MAX_DISK_BYTES)} written (and no more than is free on the disk): the chunks "
