@@ -280,7 +280,9 @@ def test_runs_built_from_another_base_are_not_used(tmp_path):
     (tmp_path / "s.toml").write_text(SWEEP)
     checked = load_checked(tmp_path / "s.toml", chunk_size=4)
     kept = checked.check_draws(keep=True)
-    other = dataclasses.replace(kept, base=kept.base.replace("1.0", "1.5", 1))
+    changed = json.loads(json.dumps(kept.base))
+    changed["simulation"]["duration_s"] = 1.5
+    other = dataclasses.replace(kept, base=changed)
     for built, used in ((kept, True), (other, False)):
         state, _ = sweep_report.prepare(tmp_path / f"o{used}", checked.sweep, checked.resolved, chunk_size=4,
                                         check=lambda b=built: b, columns=checked.columns)

@@ -3,9 +3,8 @@
 The estimate counts the runs (grid points x ``runs`` x controllers), the memory the
 sweep holds at its peak (the draws, their check, the runs the check built and keeps, one
 chunk of runs being simulated, the metrics of every run while the tables and figures are
-made) and the bytes it writes
-(the chunks, with each run's position-error trace every 50 ms; ``runs.csv``;
-``runs.parquet``; the figures). A sweep past :data:`MAX_RUNS`, :data:`MAX_MEMORY_BYTES`
+made) and the bytes it writes (the chunks, with each run's position-error trace every
+50 ms; ``runs.csv``; ``runs.parquet``; the figures). A sweep past :data:`MAX_RUNS`, :data:`MAX_MEMORY_BYTES`
 or :data:`MAX_DISK_BYTES`, or needing more disk than is free, is refused with the
 estimate. The estimates are upper bounds within a few tens of percent for the usual
 numeric draws (``tests/sweep/test_engine.py`` holds them to a real sweep).

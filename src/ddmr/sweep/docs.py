@@ -12,7 +12,8 @@ from ..scenario.docs import _default, _type_name
 from ..scenario.keys import EXAMPLES
 from . import budget
 from .check import SWEEP_MARKERS
-from .run import BATCH_SHARED, BUILT_RUN_BYTES, KEEP_BUILT_RUNS, MAX_CHECK_WORKERS, PARALLEL_CHECKS, SHOWN_PROBLEMS, TRACE_PERIOD_S
+from .run import (BATCH_SHARED, BUILT_RUN_BYTES, KEEP_BUILT_RUNS, MAX_CHECK_WORKERS, PARALLEL_CHECKS, SHOWN_PROBLEMS,
+                  TRACE_PERIOD_S)
 from .spec import DISTRIBUTIONS, FORBIDDEN_KEYS, Sweep
 
 

@@ -292,13 +292,9 @@ class BuiltRuns:
     building them again: for each controller, ``(batch key, spec)`` of each distinct
     combination of drawn values (:func:`simulate_runs` takes them as they are)."""
 
-    base: str                       # the resolved base scenario they were built from (canonical JSON)
+    base: dict                      # the resolved base scenario they were built from
     combination: np.ndarray         # (N,): the distinct combination each draw drew
     runs: dict[str, list]
-
-    @staticmethod
-    def canonical(resolved: dict) -> str:
-        return json.dumps(resolved, sort_keys=True, separators=(",", ":"))
 
     def take(self, loop: str, start: int, stop: int) -> list:
         """The built runs ``start .. stop-1`` with velocity loop ``loop``."""
@@ -334,7 +330,7 @@ def check_draws(sweep: Sweep, resolved: dict, columns: dict[str, Column], *, sou
     combos = [(u, {k: columns[k].take(i, i + 1)[0] for k in keys}) for u, i in enumerate(first.tolist())]
     found, built = _check_all(resolved, list(sweep.controllers), keys, combos, progress, parallel, keep)
     if not found:
-        return None if built is None else BuiltRuns(BuiltRuns.canonical(resolved), inverse, built)
+        return None if built is None else BuiltRuns(resolved, inverse, built)
     bad: dict[int, tuple[str, str]] = {}     # distinct combination -> (what it drew, its problems)
     for u, per_loop in found:
         values = combos[u][1]
