@@ -286,7 +286,7 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
         if fd is not None:
             os.close(fd)
         raise
-    if built is not None and (columns is None or built.base != BuiltRuns.canonical(base_doc)):
+    if built is not None and (columns is None or _canonical(built.base) != _canonical(base_doc)):
         built = None                 # not built from these very documents: compute builds its own
     state = SweepState(Path(target.path), target.shown, stored, base_doc, fp, chunk_size, lock_fd=fd,
                        _columns=columns, built=built)
@@ -761,7 +761,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
         ax.set_xlabel("t [s]")
         ax.set_ylabel("position error [m]")
         over = f"{shown} runs" if shown == n else f"{shown} of {n} runs (evenly spaced)"
-        ax.set_title(f"Position error over {over}: median and p5-p95 band, per controller")
+        ax.set_title(f"Position error over {over}:\nmedian and p5-p95 band, per controller", fontsize=11)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
         fig.tight_layout()
