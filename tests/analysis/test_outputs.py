@@ -7,16 +7,19 @@ without ``--force``, and checks afterwards that every file of the user's is stil
 byte for byte.
 """
 
+import contextlib
 import hashlib
 import json
 import os
+import re
+import shutil
 import threading
 from pathlib import Path
 
 import pytest
 
-from ddmr.analysis.outputs import (MANIFEST, OutputError, atomic_file, output_directory, output_file,
-                                   read_manifest)
+from ddmr.analysis.outputs import (MANIFEST, OutputError, atomic_file, hold, is_held, output_directory,
+                                   output_file, read_manifest)
 from ddmr.cli import main
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "src" / "ddmr" / "scenarios" / "paper_nominal_pid.toml"
@@ -37,7 +40,9 @@ def test_a_results_directory_lists_exactly_what_it_holds(tmp_path):
         (target.tmp / "sub").mkdir()
         (target.tmp / "sub" / "b.txt").write_text("b")
     manifest = read_manifest(tmp_path / "res")
-    assert manifest["kind"] == "run" and manifest["files"] == ["a.txt", "sub/b.txt"]
+    assert manifest["kind"] == "run" and manifest["dirs"] == {"sub"}
+    assert manifest["files"] == {"a.txt": {(1, hashlib.sha256(b"a").hexdigest())},
+                                 "sub/b.txt": {(1, hashlib.sha256(b"b").hexdigest())}}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
     assert not target.replaced
 
@@ -60,7 +65,7 @@ def test_replacing_refuses_a_results_directory_with_a_file_of_the_user(tmp_path,
     (tmp_path / "res" / user_file).parent.mkdir(parents=True, exist_ok=True)
     (tmp_path / "res" / user_file).write_text("mine")
     before = snapshot(tmp_path)
-    with pytest.raises(OutputError, match=f"holds files ddmr did not write \\({user_file}\\)"):
+    with pytest.raises(OutputError, match=f"holds files ddmr did not write, or that changed since \\({user_file}\\)"):
         with output_directory(tmp_path / "res", kind="run", force=True):
             pytest.fail("must refuse before the work")
     assert snapshot(tmp_path) == before
@@ -77,13 +82,130 @@ def test_a_file_that_appears_while_working_is_kept(tmp_path):
     assert (tmp_path / "res" / "a.txt").read_text() == "a"
 
 
-def test_manifest_patterns_cover_files_added_later(tmp_path):
-    with output_directory(tmp_path / "sw", kind="sweep", patterns=("chunks/*.npz",)) as target:
+def test_files_written_later_are_journaled_and_replaced_only_while_unchanged(tmp_path):
+    with output_directory(tmp_path / "sw", kind="sweep") as target:
         (target.tmp / "chunks").mkdir()
-    atomic_file(tmp_path / "sw" / "chunks" / "pid_000.npz", lambda p: p.write_bytes(b"x"))
-    with output_directory(tmp_path / "sw", kind="sweep", force=True, patterns=("chunks/*.npz",)) as target:
+    atomic_file(tmp_path / "sw" / "chunks" / "pid_000.npz", lambda p: p.write_bytes(b"x"), root=tmp_path / "sw")
+    atomic_file(tmp_path / "sw" / "runs.csv", lambda p: p.write_bytes(b"1"), root=tmp_path / "sw")
+    atomic_file(tmp_path / "sw" / "runs.csv", lambda p: p.write_bytes(b"22"), root=tmp_path / "sw")
+    manifest = read_manifest(tmp_path / "sw")
+    assert manifest["files"]["chunks/pid_000.npz"] == {(1, hashlib.sha256(b"x").hexdigest())}
+    assert len(manifest["files"]["runs.csv"]) == 2                # both versions ddmr wrote
+    (tmp_path / "sw" / "chunks" / "pid_000.npz").write_bytes(b"y")    # the user edits ddmr's file: it is theirs
+    with pytest.raises(OutputError, match=r"did not write, or that changed since \(chunks/pid_000.npz\)"):
+        with output_directory(tmp_path / "sw", kind="sweep", force=True):
+            pytest.fail("must refuse before the work")
+    (tmp_path / "sw" / "chunks" / "pid_000.npz").write_bytes(b"x")    # as ddmr wrote it again
+    with output_directory(tmp_path / "sw", kind="sweep", force=True) as target:
         (target.tmp / "new.txt").write_text("n")
     assert snapshot(tmp_path / "sw").keys() == {MANIFEST, "new.txt"}
+
+
+# a user's files named like ddmr's own, and the ways a results directory can hold something else
+USER_FILES = {
+    "png_in_figures": "figures/my_annotated.png",
+    "deeper_figures": "figures/paper/fig1.png",
+    "npz_in_chunks": "chunks/my_backup.npz",
+    "hidden_partial": ".notes.partial",
+    "partial_like_ddmr": ".runs.csv.ddmr-0123abcd.partial",
+    "metadata_named": "figures/metadata.json",
+}
+
+
+def _add_user_file(directory: Path, kind: str) -> str:
+    """Put a user's file into a results directory; returns what a refusal names."""
+    if kind == "edited":
+        victim = next(p for p in sorted(directory.rglob("*")) if p.is_file() and not p.name.startswith("."))
+        victim.write_bytes(victim.read_bytes() + b"\n# my note\n")
+        return victim.relative_to(directory).as_posix()
+    if kind == "symlink":
+        (directory / "figures").mkdir(exist_ok=True)
+        (directory / "figures" / "link.png").symlink_to(directory.parent / "elsewhere.png")
+        return "figures/link.png"
+    if kind == "empty_dir":
+        (directory / "figures" / "mine").mkdir(parents=True)
+        return "figures/mine/"
+    rel = USER_FILES[kind]
+    (directory / rel).parent.mkdir(parents=True, exist_ok=True)
+    (directory / rel).write_bytes(b"mine")
+    return rel
+
+
+def test_a_manifest_of_patterns_or_without_checksums_replaces_nothing(tmp_path):
+    # a hand-made (or an older ddmr's) manifest of glob patterns: nothing it names can be checked
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.txt").write_text("precious")
+    (mine / MANIFEST).write_text(json.dumps({"kind": "run", "files": [], "patterns": ["*"]}))
+    with pytest.raises(OutputError, match="lists no checksums"):
+        with output_directory(mine, kind="run", force=True):
+            pytest.fail("must refuse before the work")
+    assert (mine / "thesis.txt").read_text() == "precious"
+    # a real manifest copied into a user's directory: their files are not the ones it lists
+    with output_directory(tmp_path / "res", kind="run") as target:
+        (target.tmp / "thesis.txt").write_text("ddmr's")
+    (mine / MANIFEST).write_bytes((tmp_path / "res" / MANIFEST).read_bytes())
+    with pytest.raises(OutputError, match=r"did not write, or that changed since \(thesis.txt\)"):
+        with output_directory(mine, kind="run", force=True):
+            pytest.fail("must refuse before the work")
+    assert (mine / "thesis.txt").read_text() == "precious"
+
+
+@pytest.mark.parametrize("kind", [*USER_FILES, "edited", "symlink", "empty_dir"])
+def test_force_refuses_a_results_directory_holding_anything_ddmr_did_not_write(tmp_path, kind):
+    with output_directory(tmp_path / "res", kind="sweep") as target:
+        (target.tmp / "figures").mkdir()
+        (target.tmp / "chunks").mkdir()
+        (target.tmp / "figures" / "fig1.png").write_bytes(b"png")
+        (target.tmp / "runs.csv").write_text("a,b\n")
+    (tmp_path / "elsewhere.png").write_bytes(b"not in the directory")
+    named = _add_user_file(tmp_path / "res", kind)
+    before = snapshot(tmp_path)
+    links = {p for p in (tmp_path / "res").rglob("*") if p.is_symlink()}
+    with pytest.raises(OutputError, match=f"did not write, or that changed since \\({re.escape(named)}\\)"):
+        with output_directory(tmp_path / "res", kind="sweep", force=True):
+            pytest.fail("must refuse before the work")
+    assert snapshot(tmp_path) == before
+    assert {p for p in (tmp_path / "res").rglob("*") if p.is_symlink()} == links
+
+
+def test_a_directory_a_running_command_holds_is_never_replaced(tmp_path):
+    with output_directory(tmp_path / "sw", kind="sweep") as target:
+        fd = hold(target.tmp)
+    try:
+        assert is_held(tmp_path / "sw")
+        with pytest.raises(OutputError, match="another ddmr command is writing it now"):
+            with output_directory(tmp_path / "sw", kind="run", force=True):
+                pytest.fail("must refuse before the work")
+    finally:
+        os.close(fd)
+    assert not is_held(tmp_path / "sw")
+    with output_directory(tmp_path / "sw", kind="run", force=True) as target:
+        pass
+    assert target.replaced
+
+
+def test_an_out_that_is_a_symlink_is_resolved_before_the_work(tmp_path):
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with output_directory(tmp_path / "link", kind="run") as target:
+        (target.tmp / "a.txt").write_text("1")
+    assert (tmp_path / "real" / "a.txt").read_text() == "1" and (tmp_path / "link").is_symlink()
+    with output_directory(tmp_path / "link", kind="run", force=True) as target:
+        (target.tmp / "a.txt").write_text("2")
+    assert target.replaced and (tmp_path / "real" / "a.txt").read_text() == "2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]      # no .real.old-* left
+
+
+def test_writing_into_a_results_directory_never_goes_through_a_link(tmp_path):
+    with output_directory(tmp_path / "sw", kind="sweep") as target:
+        (target.tmp / "figures").mkdir()
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "sw" / "figures").rmdir()
+    (tmp_path / "sw" / "figures").symlink_to(tmp_path / "mine")
+    with pytest.raises(OutputError, match="figures is not a directory ddmr made"):
+        atomic_file(tmp_path / "sw" / "figures" / "a.png", lambda p: p.write_bytes(b"x"), root=tmp_path / "sw")
+    assert list((tmp_path / "mine").iterdir()) == []
 
 
 def test_an_empty_directory_of_the_user_is_used(tmp_path):
@@ -195,6 +317,12 @@ def _commands(out: Path, inputs: Path, run_dir: Path):
         "report": ["report", str(run_dir), "--out", str(out)],
         "animate": ["animate", str(run_dir), "--out", str(out), "--fps", "2"],
         "init": ["init", str(out)],
+        "compare": ["compare", str(TEMPLATE), "--controllers", "kbbc+pid", "--out", str(out), *QUICK,
+                    "--set", "metrics.late_after_s=0.2"],
+        "analyze": ["analyze", str(TEMPLATE), "--no-period-search", "--figures", str(out)],
+        "tune": ["tune", str(TEMPLATE), "--loop", "smc", "--robust", str(inputs / "sweep.toml"), "--trials", "1",
+                 "--held-out", "1", "--set", "simulation.duration_s=0.5", "--set", "metrics.late_after_s=0.2",
+                 "--out", str(out)],
     }
 
 
@@ -216,7 +344,8 @@ def _user_tree(root: Path) -> Path:
 
 
 @pytest.mark.parametrize("force", [False, True], ids=["plain", "force"])
-@pytest.mark.parametrize("command", ["run", "reproduce", "sweep", "plant", "report", "animate", "init"])
+@pytest.mark.parametrize("command", ["run", "reproduce", "sweep", "plant", "report", "animate", "init", "compare",
+                                     "analyze", "tune"])
 @pytest.mark.parametrize("where", ["user_dir", "cwd", "parent_of_cwd", "user_file", "input",
                                    "results_dir_with_user_file"])
 def test_no_command_ever_removes_a_file_it_did_not_write(tmp_path, monkeypatch, capsys, run_dir,
@@ -290,3 +419,81 @@ def test_the_manifest_of_a_reproduction_and_a_run_agree_with_their_files(run_dir
     files = {k for k in snapshot(run_dir) if k != MANIFEST}
     assert set(manifest["files"]) == files
     assert set(json.loads((run_dir / "metadata.json").read_text())["files"]) == files
+
+
+DIRECTORY_COMMANDS = ["run", "reproduce", "sweep", "compare", "analyze", "tune"]
+
+
+@pytest.mark.parametrize("command", DIRECTORY_COMMANDS)
+def test_force_on_every_command_keeps_files_named_like_ddmrs_own(tmp_path, capsys, run_dir, command):
+    # each command's own results, then a user's files named like the ones it writes (and one
+    # of its own files edited): --force refuses, naming them, and changes nothing; once they
+    # are gone, --force replaces the directory and says so
+    inputs = _user_tree(tmp_path)
+    out = tmp_path / "results"
+    args = _commands(out, inputs, run_dir)[command]
+    assert main(args) == 0, capsys.readouterr().err
+    kinds = ["png_in_figures", "deeper_figures", "npz_in_chunks", "hidden_partial", "partial_like_ddmr",
+             "metadata_named", "edited"]
+    for kind in kinds:
+        named = _add_user_file(out, kind)
+        before = snapshot(tmp_path)
+        capsys.readouterr()
+        assert main(args + ["--force"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "did not write, or that changed since" in err and named in err, (kind, err)
+        assert snapshot(tmp_path) == before, kind
+        if kind == "edited":
+            break
+        (out / USER_FILES[kind]).unlink()
+        with contextlib.suppress(OSError):
+            (out / USER_FILES[kind]).parent.rmdir()      # figures/paper/, made for the user's file
+    victim = err.split("(")[1].split(")")[0]
+    shutil.rmtree(out)
+    assert main(args) == 0
+    assert main(args + ["--force"]) == 0, capsys.readouterr().err
+    assert f"replaced {out}" in capsys.readouterr().out
+    assert victim
+
+
+def test_run_refuses_to_replace_a_sweep_that_is_computing(tmp_path, capsys):
+    inputs = _user_tree(tmp_path)
+    out = tmp_path / "sw"
+    assert main(["sweep", str(inputs / "sweep.toml"), "--out", str(out)]) == 0
+    fd = hold(out)                                   # as a running `ddmr sweep --resume` holds it
+    try:
+        before = snapshot(tmp_path)
+        capsys.readouterr()
+        assert main(["run", str(TEMPLATE), "--out", str(out), "--force", *QUICK]) == 2
+        assert "another ddmr command is writing it now" in capsys.readouterr().err
+        assert main(["sweep", "--resume", str(out)]) == 2
+        assert "another ddmr command is writing in it now" in capsys.readouterr().err
+        assert snapshot(tmp_path) == before
+    finally:
+        os.close(fd)
+
+
+def test_resume_never_writes_through_a_linked_chunks_directory(tmp_path, capsys):
+    inputs = _user_tree(tmp_path)
+    out = tmp_path / "sw"
+    assert main(["sweep", str(inputs / "sweep.toml"), "--out", str(out)]) == 0
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "mine.npz").write_bytes(b"precious")
+    shutil.rmtree(out / "chunks")
+    (out / "chunks").symlink_to(elsewhere)
+    capsys.readouterr()
+    assert main(["sweep", "--resume", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "chunks/ is not the directory ddmr made" in err
+    assert [p.name for p in elsewhere.iterdir()] == ["mine.npz"] and (elsewhere / "mine.npz").read_bytes() == b"precious"
+
+
+def test_an_empty_out_is_refused(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for args in (["run", str(TEMPLATE), "--out", ""], ["analyze", str(TEMPLATE), "--figures", ""],
+                 ["sweep", "x.toml", "--out", ""], ["report", "x", "--out", ""]):
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "an empty path" in err, (args, err)
+    assert list(tmp_path.iterdir()) == []

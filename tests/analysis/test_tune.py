@@ -3,6 +3,8 @@ independently (single runs, the same score), unstable candidates are pruned unsi
 study resumes only on the same problem, and bad input is one line with nothing written."""
 
 import json
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 
 from ddmr.analysis import tune
 from ddmr.analysis.metrics import run_metrics
+from ddmr.analysis.outputs import hold, record_file
 from ddmr.cli import main
 from ddmr.scenario import build, load_scenario
 
@@ -107,5 +110,142 @@ def test_a_directory_with_files_is_refused_and_kept(tmp_path, capsys):
     d.mkdir()
     (d / "mine.txt").write_text("keep")
     assert _tune(tmp_path) == 2
-    assert "exists and is not an empty directory" in capsys.readouterr().err
+    assert "exists and is not a ddmr results directory" in capsys.readouterr().err
     assert (d / "mine.txt").read_text() == "keep"
+
+
+# ---------------------------------------------------------------- under the rules of every writer (issue 21.4)
+
+SMC = ["--loop", "smc", "--trials", "2", "--held-out", "2"]       # a switching law: nothing pruned
+
+
+def _smc_tune(tmp_path, scenario=PAPER, *extra, out="study"):
+    return main(["tune", str(scenario), *[a for s in SHORT for a in ("--set", s)], *SMC,
+                 "--robust", str(_sweep(tmp_path, runs=2)), "--out", str(tmp_path / out), *extra])
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tune")
+    assert _smc_tune(root) == 0
+    return root
+
+
+def _copy(study, tmp_path):
+    shutil.copytree(study, tmp_path, dirs_exist_ok=True, symlinks=True)
+    return tmp_path / "study"
+
+
+def _one_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("ddmr: error: ") and "Traceback" not in err, err
+    return err
+
+
+def test_a_second_tune_into_the_same_directory_is_refused(study, tmp_path, capsys):
+    d = _copy(study, tmp_path)
+    before = {p: p.read_bytes() for p in d.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert _smc_tune(tmp_path) == 2
+    assert "holds earlier ddmr results (tune); use --force" in _one_error(capsys)
+    fd = hold(d)                                             # a tune running in it now
+    try:
+        for extra in (["--force"], []):
+            assert _smc_tune(tmp_path, PAPER, *extra) == 2
+            assert "another ddmr command is writing it now" in _one_error(capsys)
+        assert main(["tune", "--resume", str(d)]) == 2
+        assert "another ddmr command is writing it now" in _one_error(capsys)
+    finally:
+        os.close(fd)
+    assert {p: p.read_bytes() for p in d.rglob("*") if p.is_file()} == before
+    assert _smc_tune(tmp_path, PAPER, "--force") == 0
+    assert f"replaced {d}" in capsys.readouterr().out
+
+
+def test_resume_refuses_a_study_whose_waypoints_changed(tmp_path, capsys):
+    (tmp_path / "path.csv").write_text("x,y\n0,0\n0.6,0\n0.6,0.4\n")
+    scenario = tmp_path / "robot.toml"
+    scenario.write_text('[trajectory]\nkind = "waypoints"\nfile = "path.csv"\nspeed_m_s = 0.3\n'
+                        'corner_radius_m = 0.1\n[simulation]\nmode = "sampled"\nduration_s = 3.0\n'
+                        '[metrics]\nlate_after_s = 1.0\n[[disturbances.payload]]\nmass_kg = 0.5\ntime_s = 1.0\n')
+    assert main(["tune", str(scenario), *SMC, "--robust", str(_sweep(tmp_path, runs=2)),
+                 "--out", str(tmp_path / "study")]) == 0
+    (tmp_path / "path.csv").write_text("x,y\n0,0\n0.6,0\n0.6,0.5\n")     # the scenario file itself unchanged
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(tmp_path / "study"), "--trials", "3"]) == 2
+    assert "resolves to changed since the study began" in _one_error(capsys)
+
+
+def test_a_robustness_key_the_scenario_lacks_is_one_line(tmp_path, capsys):
+    (tmp_path / "robot.toml").write_text("[simulation]\nduration_s = 1.0\n")        # no payload to draw
+    assert main(["tune", str(tmp_path / "robot.toml"), *SMC, "--robust", str(_sweep(tmp_path)),
+                 "--out", str(tmp_path / "study")]) == 2
+    assert "disturbances.payload has no entry [0]" in _one_error(capsys)
+    assert not (tmp_path / "study").exists()
+
+
+@pytest.mark.parametrize("held_out", ["-1", "0"])
+def test_held_out_must_be_a_number_of_runs(tmp_path, capsys, held_out):
+    assert _tune(tmp_path, "--held-out", held_out) == 2
+    assert f"--held-out: must be a whole number of runs from 1 to 10,000,000, got {held_out}" in _one_error(capsys)
+    assert not (tmp_path / "study").exists()
+
+
+@pytest.mark.parametrize("damage, message", [
+    (b"not json", "not JSON (JSONDecodeError)"),
+    (b"{}", "tune.json: scenario: expected str, got None"),
+    (b"\xff\xfe{", "not JSON (UnicodeDecodeError)"),
+    ("low_above_high", "tune.json: knobs[0]: expected low < high"),
+])
+def test_a_damaged_tune_json_is_one_line(study, tmp_path, capsys, damage, message):
+    d = _copy(study, tmp_path)
+    if damage == "low_above_high":
+        doc = json.loads((d / tune.SETTINGS).read_text())
+        doc["knobs"][0]["low"], doc["knobs"][0]["high"] = doc["knobs"][0]["high"], doc["knobs"][0]["low"]
+        damage = json.dumps(doc).encode()
+    (d / tune.SETTINGS).write_bytes(damage)
+    before = (d / tune.STUDY).read_bytes()
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(d)]) == 2
+    assert "tune.json is not the file ddmr wrote (edited or damaged)" in _one_error(capsys)
+    record_file(d, tune.SETTINGS)               # as if ddmr had written it so: its content is checked too
+    assert main(["tune", "--resume", str(d)]) == 2
+    assert message in _one_error(capsys)
+    assert (d / tune.STUDY).read_bytes() == before
+
+
+@pytest.mark.parametrize("content", [b"", b"not a database at all", b"SQLite format 3\x00" + b"\x00" * 200])
+def test_a_study_db_that_is_not_a_study_is_one_line(study, tmp_path, capsys, content):
+    d = _copy(study, tmp_path)
+    (d / tune.STUDY).write_bytes(content)
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(d), "--trials", "3"]) == 2
+    err = _one_error(capsys)
+    assert ("not an SQLite database" in err) or ("cannot open the study" in err), err
+
+
+def test_a_new_tune_that_fails_after_its_checks_leaves_nothing(tmp_path, capsys, monkeypatch):
+    def fail(*args, **kwargs):
+        raise tune.TuneError("no trial completed: every candidate was pruned as unstable; widen the ranges (--range)")
+    monkeypatch.setattr(tune, "run_study", fail)
+    assert _smc_tune(tmp_path) == 2
+    assert "no trial completed" in _one_error(capsys)
+    assert not (tmp_path / "study").exists() and not list(tmp_path.glob(".study*"))
+    monkeypatch.undo()
+    assert _smc_tune(tmp_path) == 0                      # so the same command then works
+
+
+def test_ctrl_c_keeps_the_study_resumable_and_prints_no_traceback(tmp_path, capsys, monkeypatch):
+    calls = []
+
+    def interrupted(self, gains):
+        calls.append(gains)
+        raise KeyboardInterrupt
+    monkeypatch.setattr(tune.Robust, "evaluate", interrupted)
+    assert _smc_tune(tmp_path) == 130
+    err = capsys.readouterr().err
+    assert calls and "Traceback" not in err and "Trial" not in err
+    assert err.splitlines() == [f"ddmr: the study so far is kept: continue it with ddmr tune --resume {tmp_path / 'study'}",
+                                "ddmr: interrupted"]
+    monkeypatch.undo()
+    assert main(["tune", "--resume", str(tmp_path / "study")]) == 0

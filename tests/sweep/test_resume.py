@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from ddmr.analysis.outputs import record
 from ddmr.cli import main
 
 BASE = """[simulation]
@@ -135,16 +136,20 @@ def _misplaced_chunks(d):
     # and one under a name off the chunk grid
     stray = c[5].with_name("smc_0000000001-0000000003." + c[5].name.split(".")[1] + ".npz")
     shutil.copyfile(c[5], stray)
-    return [f"{wrong.name}: damaged (it holds runs 0-1 of pid, not those its name says); removed",
-            f"{stray.name}: damaged (runs 1-2 of smc are not a chunk of this sweep); removed"]
+    # neither is a file ddmr wrote: left alone, and the missing chunk simulated again
+    return [f"{wrong.name}: not a chunk of this sweep; left alone and ignored",
+            f"{stray.name}: not a chunk of this sweep; left alone and ignored"]
 
 
 def _leftovers(d):
     (d / "chunks" / "notes.txt").write_text("mine")
     (d / "chunks" / "extra.npz").write_bytes(b"not ours")
-    # the temporaries of writes killed half-way: ddmr's own, removed without a word
-    (d / "chunks" / ".pid_0000000000-0000000002.npz.abc123.partial").write_bytes(b"half")
-    (d / ".runs.csv.xyz.partial").write_bytes(b"half")
+    # the temporaries of writes killed half-way: ddmr's own (its journal names them), removed
+    # without a word; a user's file named like one stays
+    for rel in ("chunks/.pid_0000000000-0000000002.npz.ddmr-abc12345.partial", ".runs.csv.ddmr-0badf00d.partial"):
+        record(d, rel, partial=True)
+        (d / rel).write_bytes(b"half")
+    (d / ".notes.partial").write_text("mine")
     return ["chunks/extra.npz: not a chunk of this sweep; left alone and ignored",
             "chunks/notes.txt: not a chunk of this sweep; left alone and ignored"]
 
@@ -182,11 +187,13 @@ def test_resume_recovers_to_the_undamaged_result(case, complete, damaged, capsys
     assert f"\n{resimulated} runs simulated" in captured.out
     for name in ("runs.csv", "summary.json"):
         assert (damaged / name).read_bytes() == (complete / "full" / name).read_bytes(), name
-    strays = ["extra.npz"] if "stray" in case else []
+    strays = {"stray-files-and-killed-writes": ["extra.npz"], "misplaced-chunks": [n.split(": ")[0] for n in notes]}
+    strays = strays.get(case, [])
     assert sorted(c.name for c in _chunks(damaged)) == sorted([c.name for c in _chunks(complete / "full")] + strays)
-    assert not list(damaged.rglob("*.partial"))
-    if strays:
+    assert [p.name for p in damaged.rglob("*.partial")] == ([".notes.partial"] if "stray" in case else [])
+    if "stray" in case:
         assert (damaged / "chunks" / "notes.txt").read_text() == "mine"
+        assert (damaged / ".notes.partial").read_text() == "mine"
 
 
 def test_resume_with_another_sweep_file_is_refused(complete, damaged, tmp_path, capsys):
@@ -207,12 +214,12 @@ def test_resume_with_another_sweep_file_is_refused(complete, damaged, tmp_path, 
 
 def test_resume_refuses_a_directory_another_sweep_is_running_in(damaged, capsys):
     fcntl = pytest.importorskip("fcntl")
-    fd = os.open(damaged / ".sweep.lock", os.O_RDWR)
+    fd = os.open(damaged / ".ddmr.lock", os.O_RDWR)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         assert main(["sweep", "--resume", str(damaged)]) == 2
-        assert capsys.readouterr().err == (f"ddmr: error: --resume {damaged}: another ddmr sweep is running in it "
-                                           "now; wait for it to finish\n")
+        assert capsys.readouterr().err == (f"ddmr: error: --resume {damaged}: another ddmr command is writing in "
+                                           "it now (a sweep running?); wait for it to finish\n")
         assert main(["sweep", str(damaged.parent / "x.toml"), "--out", str(damaged), "--force"]) == 2
         assert "another ddmr sweep is running in it now" in capsys.readouterr().err
     finally:

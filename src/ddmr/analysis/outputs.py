@@ -5,18 +5,24 @@ temporary name beside its destination and renames it into place when complete, s
 interrupted command leaves nothing that looks finished. Around that:
 
 - **Only its own files are ever removed.** A results directory holds a manifest,
-  ``.ddmr.json``, listing every file ddmr wrote into it. An existing ``--out`` that is not
-  a ddmr results directory is refused; one that is is replaced only with ``force=True``
-  (``--force``), and only if it holds nothing but the files of its manifest. An existing
-  empty directory may be used. An existing output *file* is replaced only with ``force``,
-  and never when it is also an input of the command.
+  ``.ddmr.json``, listing every file ddmr wrote into it with its size and sha256; files
+  a command writes into the directory later (a sweep's chunks, a study's database) are
+  appended, with theirs, to its journal ``.ddmr.journal``. An existing ``--out`` that is
+  not a ddmr results directory is refused; one that is is replaced only with
+  ``force=True`` (``--force``), and only if every file under it is still, byte for byte,
+  one that ddmr wrote there: a file the user added, edited, or linked in (nothing is
+  followed through a symbolic link) is theirs, and the replacement is refused, naming
+  it. An existing empty directory may be used. An existing output *file* is replaced
+  only with ``force``, and never when it is also an input of the command.
 - **One writer at a time.** The temporary ``.NAME.partial`` is the claim on ``NAME``: it
   carries an advisory lock (``fcntl.flock``) for as long as its process runs, so a second
   command writing to the same destination refuses at once, while a claim left by a killed
-  process (unlocked) is cleared by the next command.
+  process (unlocked) is cleared by the next command. A command that goes on writing into
+  a finished directory (a sweep, a tuning study) holds the lock of its ``.ddmr.lock``
+  (:func:`hold`), which stops any other command replacing it meanwhile.
 - **Checked before the work.** The claim is made (the destination checked, the temporary
   output created) before a command simulates anything, so an unwritable or refused
-  destination costs nothing.
+  destination costs nothing. A destination given as a symbolic link is resolved first.
 
 Problems are :class:`OutputError`, one line naming the option and the path.
 """
@@ -25,10 +31,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fnmatch
+import hashlib
 import json
 import os
+import secrets
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -40,44 +48,180 @@ except ImportError:           # Windows: no advisory locks; the claim's name sti
 from .. import __version__
 
 MANIFEST = ".ddmr.json"
+JOURNAL = ".ddmr.journal"     # files written into a results directory after it was made
+HELD = ".ddmr.lock"           # locked while a command writes into a finished results directory
+MANIFEST_FORMAT = 2           # 1 (before 2026-12): file names and glob patterns, no checksums
 _LOCK = ".lock"
+_MAX_MANIFEST_BYTES = 64 << 20
 
 
 class OutputError(ValueError):
     """An output that cannot be written; the message is one line naming the option and path."""
 
 
-# ---------------------------------------------------------------------------- checks
+# ---------------------------------------------------------------------------- what ddmr wrote
+
+def _digest_fd(fd: int) -> tuple[int, str]:
+    h = hashlib.sha256()
+    size = 0
+    while block := os.read(fd, 1 << 20):
+        h.update(block)
+        size += len(block)
+    return size, h.hexdigest()
+
+
+def digest(path: Path | str, sizes=None, *, follow: bool = False) -> tuple[int, str] | None:
+    """``(size, sha256)`` of the regular file ``path``, not followed through a link unless
+    ``follow``; ``None`` for anything else (a link, a FIFO, a device, a directory, a missing
+    file), or when ``sizes`` (a set of sizes) is given and the file's size is not among them."""
+    nofollow = 0 if follow else getattr(os, "O_NOFOLLOW", 0)
+    try:
+        fd = os.open(path, os.O_RDONLY | nofollow | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or (sizes is not None and st.st_size not in sizes):
+            return None
+        return _digest_fd(fd)
+    finally:
+        os.close(fd)
+
+
+def _rel_entries(directory: Path) -> tuple[list[str], list[str]]:
+    """(every non-directory entry, every directory) under ``directory``, symbolic links
+    listed as entries and never followed, as sorted POSIX paths relative to it."""
+    files, dirs = [], []
+    for root, subdirs, names in os.walk(directory):
+        rel = Path(root).relative_to(directory)
+        files += [(rel / f).as_posix() for f in names]
+        for d in subdirs:
+            (files if (Path(root) / d).is_symlink() else dirs).append((rel / d).as_posix())
+    return sorted(files), sorted(dirs)
+
 
 def _rel_files(directory: Path) -> list[str]:
-    """Every non-directory entry under ``directory`` (symbolic links included, not followed),
-    as sorted POSIX paths relative to it."""
-    out = []
-    for root, dirs, files in os.walk(directory):
-        rel = Path(root).relative_to(directory)
-        out += [(rel / f).as_posix() for f in files]
-        out += [(rel / d).as_posix() for d in dirs if (Path(root) / d).is_symlink()]
-    return sorted(out)
+    return _rel_entries(directory)[0]
 
 
-def read_manifest(directory: Path) -> dict | None:
-    """The manifest of a ddmr results directory, or ``None`` if ``directory`` is not one."""
+def _read_small(path: Path) -> bytes | None:
+    """The bytes of the regular file ``path`` (not through a link), at most 64 MiB; else None."""
     try:
-        doc = json.loads((Path(directory) / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
         return None
-    if not (isinstance(doc, dict) and isinstance(doc.get("kind"), str)
-            and isinstance(doc.get("files"), list) and all(isinstance(f, str) for f in doc["files"])):
-        return None
-    return doc
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        with os.fdopen(os.dup(fd), "rb") as fh:
+            data = fh.read(_MAX_MANIFEST_BYTES + 1)
+        return data if len(data) <= _MAX_MANIFEST_BYTES else None
+    finally:
+        os.close(fd)
 
 
-def foreign_files(directory: Path, manifest: dict) -> list[str]:
-    """The files under ``directory`` that its manifest does not list (patterns allowed)."""
-    owned = set(manifest["files"]) | {MANIFEST}
-    patterns = [p for p in manifest.get("patterns", []) if isinstance(p, str)]
-    return [f for f in _rel_files(directory)
-            if f not in owned and not any(fnmatch.fnmatchcase(f, p) for p in patterns)]
+def _entry(value) -> tuple[int, str] | None:
+    if (isinstance(value, list) and len(value) == 2 and isinstance(value[0], int) and not isinstance(value[0], bool)
+            and isinstance(value[1], str) and len(value[1]) == 64):
+        return value[0], value[1]
+    return None
+
+
+def read_manifest(directory: Path | str) -> dict | None:
+    """The manifest of a ddmr results directory, or ``None`` if ``directory`` is not one.
+
+    Returns ``{"kind", "format", "files", "dirs", "partial"}``: ``files`` maps each path ddmr
+    wrote (relative, POSIX) to the set of ``(size, sha256)`` it wrote there (the journal
+    may record several versions of one file), ``dirs`` the directories it made, ``partial``
+    the temporaries it began. A manifest of format 1 (no checksums) gives no files.
+    """
+    directory = Path(directory)
+    raw = _read_small(directory / MANIFEST)
+    try:
+        doc = json.loads(raw.decode("utf-8")) if raw is not None else None
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        doc = None
+    if not (isinstance(doc, dict) and isinstance(doc.get("kind"), str)):
+        return None
+    out = {"kind": doc["kind"], "format": doc.get("format", 1), "files": {}, "dirs": set(), "partial": set()}
+    if out["format"] != MANIFEST_FORMAT:
+        return out if isinstance(doc.get("files"), list) else None
+    files, dirs = doc.get("files"), doc.get("dirs", [])
+    if not (isinstance(files, dict) and isinstance(dirs, list) and all(isinstance(d, str) for d in dirs)):
+        return None
+    for rel, value in files.items():
+        if (entry := _entry(value)) is None:
+            return None
+        out["files"].setdefault(rel, set()).add(entry)
+    out["dirs"].update(dirs)
+    _read_journal(directory, out)
+    return out
+
+
+def _read_journal(directory: Path, manifest: dict) -> None:
+    try:
+        fd = os.open(directory / JOURNAL, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            return
+        for line in fh:
+            try:
+                item = json.loads(line)
+            except (UnicodeDecodeError, ValueError, RecursionError):
+                continue                # a line cut short by a kill: what it named stays the user's
+            if not (isinstance(item, dict) and isinstance(item.get("file"), str)):
+                continue
+            rel = item["file"]
+            if item.get("partial") is True:
+                manifest["partial"].add(rel)
+            elif (entry := _entry([item.get("size"), item.get("sha256")])) is not None:
+                manifest["files"].setdefault(rel, set()).add(entry)
+                parts = rel.split("/")[:-1]
+                manifest["dirs"].update("/".join(parts[:i + 1]) for i in range(len(parts)))
+
+
+def foreign_files(directory: Path | str, manifest: dict) -> list[str]:
+    """The entries under ``directory`` that are not, byte for byte, files ddmr wrote there
+    (``manifest`` from :func:`read_manifest`): a user's file, an edited one, a link, a
+    directory ddmr did not make (shown with a trailing ``/``)."""
+    directory = Path(directory)
+    files, dirs = _rel_entries(directory)
+    sizes = {}
+    for rel, entries in manifest["files"].items():
+        sizes[rel] = {size for size, _ in entries}
+    foreign = []
+    for rel in files:
+        path = directory / rel
+        if rel in (MANIFEST, JOURNAL) or rel in manifest["partial"]:
+            if not path.is_symlink() and path.is_file():
+                continue
+        elif rel in sizes and digest(path, sizes[rel]) in manifest["files"][rel]:
+            continue
+        foreign.append(rel)
+    for d in dirs:                      # a directory of the user's, named where nothing in it is
+        if d not in manifest["dirs"] and not any(f.startswith(d + "/") for f in foreign):
+            foreign.append(d + "/")
+    return sorted(foreign)
+
+
+def record(root: Path | str, rel: str, entry: tuple[int, str] | None = None, *, partial: bool = False) -> None:
+    """Append to ``root``'s journal that ddmr wrote ``rel`` (its ``(size, sha256)``), or,
+    with ``partial``, that it is beginning the temporary ``rel``."""
+    item = {"file": rel, "partial": True} if partial else {"file": rel, "size": entry[0], "sha256": entry[1]}
+    fd = os.open(Path(root) / JOURNAL, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    try:
+        os.write(fd, (json.dumps(item, separators=(",", ":")) + "\n").encode())
+    finally:
+        os.close(fd)
+
+
+def record_file(root: Path | str, rel: str) -> None:
+    """Record the file ``root/rel`` as it is now (one a library wrote in place, e.g. SQLite)."""
+    entry = digest(Path(root) / rel)
+    if entry is not None:
+        record(root, rel, entry)
 
 
 def _shown(names: list[str], limit: int = 3) -> str:
@@ -94,13 +238,18 @@ def _check_replaceable_dir(out: Path, shown: str, option: str, force: bool) -> b
         entries = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
         raise OutputError(f"{option} {shown}: exists and is not a ddmr results directory (it holds "
                           f"{_shown(entries)}); ddmr replaces only its own results: choose a new directory")
+    if is_held(out):
+        raise _busy(option, shown)
     if not force:
         raise OutputError(f"{option} {shown}: holds earlier ddmr results ({manifest['kind']}); "
                           "use --force to replace them, or choose a new directory")
+    if manifest["format"] != MANIFEST_FORMAT:
+        raise OutputError(f"{option} {shown}: holds results of an older ddmr, whose {MANIFEST} lists no checksums, "
+                          "so ddmr cannot tell its files from yours; remove it yourself, or choose a new directory")
     foreign = foreign_files(out, manifest)
     if foreign:
-        raise OutputError(f"{option} {shown}: holds files ddmr did not write ({_shown(foreign)}); "
-                          "move them out first, or choose a new directory")
+        raise OutputError(f"{option} {shown}: holds files ddmr did not write, or that changed since "
+                          f"({_shown(foreign)}); move them out first, or choose a new directory")
     return True
 
 
@@ -124,7 +273,7 @@ def _resolve(path: Path | str, option: str) -> tuple[Path, str]:
     if not shown or "\0" in shown:
         raise OutputError(f"{option}: not a path: {shown!r}")
     try:
-        out = Path(os.path.abspath(path))
+        out = Path(os.path.realpath(path))      # a link given as the destination: where it points
     except (OSError, ValueError) as exc:
         raise OutputError(f"{option} {shown}: not a usable path ({exc})") from None
     if out == out.parent:
@@ -237,19 +386,64 @@ class Target:
     kept: Path | None = None     # where files that appeared during a replacement were kept
 
 
+def hold(directory: Path | str, option: str = "--out", shown: str | None = None) -> int:
+    """Take the lock of ``directory``'s ``.ddmr.lock`` (created if need be) for as long as the
+    returned descriptor is open: a command that goes on writing into a results directory
+    holds it, so no other command replaces or writes the directory meanwhile."""
+    path = Path(directory) / HELD
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_RDWR | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    except OSError as exc:
+        raise OutputError(f"{option} {shown or directory}: cannot open {path.name}: {exc.strerror or exc}") from None
+    if not _lock(fd):
+        os.close(fd)
+        raise _busy(option, shown or str(directory))
+    return fd
+
+
+def is_held(directory: Path | str) -> bool:
+    """Whether a running command holds ``directory``'s lock (:func:`hold`)."""
+    if fcntl is None:
+        return False
+    try:
+        fd = os.open(Path(directory) / HELD, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return False
+    try:
+        if not _lock(fd):
+            return True
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def _write_manifest(claim: Path, kind: str) -> None:
+    files, dirs = _rel_entries(claim)
+    entries = {}
+    for rel in files:
+        if rel in (_LOCK, MANIFEST, JOURNAL):
+            continue
+        entry = digest(claim / rel)
+        if entry is None:
+            raise OutputError(f"{claim / rel}: not a regular file; ddmr writes only regular files")
+        entries[rel] = list(entry)
+    (claim / MANIFEST).write_text(json.dumps(dict(
+        format=MANIFEST_FORMAT, ddmr_version=__version__, kind=kind, files=entries, dirs=dirs), indent=1) + "\n")
+
+
 @contextlib.contextmanager
-def output_directory(out: Path | str, *, kind: str, force: bool = False, option: str = "--out",
-                     patterns: tuple[str, ...] = ()):
+def output_directory(out: Path | str, *, kind: str, force: bool = False, option: str = "--out"):
     """Claim the results directory ``out`` and yield a :class:`Target` to write into.
 
-    ``kind`` ("run", "reproduction", "sweep") goes into the manifest, with every file
-    written into ``target.tmp`` and any glob ``patterns`` of files the directory will
-    gain later (a sweep's chunks). Raises :class:`OutputError` before yielding if ``out``
-    may not be written (see the module docstring). On any exception inside the block
-    (Ctrl-C included) the temporary directory is removed and ``out`` is left as it was.
+    ``kind`` ("run", "reproduction", "sweep", ...) goes into the manifest, with every file
+    written into ``target.tmp``, its size and sha256. Raises :class:`OutputError` before
+    yielding if ``out`` may not be written (see the module docstring). On any exception
+    inside the block (Ctrl-C included) the temporary directory is removed and ``out`` is
+    left as it was.
     """
     out, shown = _resolve(out, option)
-    cwd = Path(os.path.abspath(os.getcwd()))
+    cwd = Path(os.path.realpath(os.getcwd()))
     if out == cwd or out in cwd.parents:
         raise OutputError(f"{option} {shown}: is the current directory or holds it; choose a new directory")
     if out.exists() and not out.is_dir():
@@ -261,9 +455,7 @@ def output_directory(out: Path | str, *, kind: str, force: bool = False, option:
         if out.is_dir():
             _check_replaceable_dir(out, shown, option, force)
         yield target
-        files = [f for f in _rel_files(claim) if f != _LOCK]
-        (claim / MANIFEST).write_text(json.dumps(dict(
-            ddmr_version=__version__, kind=kind, files=files, patterns=list(patterns)), indent=1) + "\n")
+        _write_manifest(claim, kind)
         os.unlink(claim / _LOCK)
         if out.is_dir() and any(out.iterdir()):
             _check_replaceable_dir(out, shown, option, force)   # again: it may have changed meanwhile
@@ -283,17 +475,25 @@ def output_directory(out: Path | str, *, kind: str, force: bool = False, option:
         os.close(fd)
 
 
+def remove_owned(directory: Path | str) -> Path | None:
+    """Remove what ddmr wrote in ``directory`` (files still byte for byte as written, the
+    directories it made once empty); returns ``directory`` if anything else is left."""
+    return _remove_owned(Path(directory))
+
+
 def _remove_owned(old: Path) -> Path | None:
     """Remove the manifest's files of a replaced directory; returns it if anything else is left."""
-    manifest = read_manifest(old) or {"files": [], "patterns": []}
+    manifest = read_manifest(old) or {"files": {}, "dirs": set(), "partial": set()}
     keep = set(foreign_files(old, manifest))
     for f in _rel_files(old):
-        if f not in keep:
+        if f not in keep and f not in (MANIFEST, JOURNAL):
             (old / f).unlink(missing_ok=True)
-    for root, dirs, _ in sorted(os.walk(old, topdown=False), key=lambda w: -len(w[0])):
-        for d in dirs:
-            with contextlib.suppress(OSError):
-                (Path(root) / d).rmdir()
+    if not keep:
+        for f in (JOURNAL, MANIFEST):
+            (old / f).unlink(missing_ok=True)
+    for d in sorted(manifest["dirs"], key=lambda d: -d.count("/")):
+        with contextlib.suppress(OSError):
+            (old / d).rmdir()
     with contextlib.suppress(OSError):
         old.rmdir()
         return None
@@ -343,22 +543,38 @@ def output_file(out: Path | str, *, force: bool = False, option: str = "--out", 
         os.close(fd)
 
 
-def atomic_file(path: Path | str, write) -> None:
+def atomic_file(path: Path | str, write, *, root: Path | str | None = None) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``.
 
     For files inside an output being written (a sweep's chunks and tables), where the
-    directory is already the command's own. On any exception ``path`` is left as it was.
+    directory is already the command's own. With ``root`` (the results directory ``path``
+    is in), the temporary and the file are recorded in its journal, and no directory
+    between ``root`` and ``path`` may be a symbolic link. On any exception ``path`` is
+    left as it was.
     """
     path = Path(path)
+    if root is not None:
+        root = Path(root)
+        rel = path.relative_to(root)
+        for i in range(1, len(rel.parts)):
+            sub = root.joinpath(*rel.parts[:i])
+            if sub.is_symlink() or (sub.exists() and not sub.is_dir()):
+                raise OutputError(f"{root}: {sub.relative_to(root)} is not a directory ddmr made (a link or a "
+                                  "file); ddmr does not write through it")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.ddmr-{secrets.token_hex(4)}.partial")
+    if root is not None:
+        record(root, tmp.relative_to(root).as_posix(), partial=True)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o644)
     os.close(fd)
     try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o644)   # mkstemp makes it private; an output file is not
+        write(tmp)
+        os.chmod(tmp, 0o644)
+        if root is not None:
+            record(root, rel.as_posix(), digest(tmp))
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 

@@ -18,13 +18,16 @@ Layout of ``DIR``::
     metadata.json                    written last: status "complete"
 
 Every file appears by an atomic rename, so a sweep killed at any moment leaves complete
-files only (and hidden ``.*.partial`` temporaries, which a resume removes). A chunk's
+files only (and hidden ``.NAME.ddmr-XXXXXXXX.partial`` temporaries, which its journal names
+and a resume removes). Every file is recorded, with its sha256, in the directory's
+manifest or journal (:mod:`ddmr.analysis.outputs`). A chunk's
 name carries its checksum, so a chunk and its checksum appear together, in one rename.
 
 :func:`open_sweep` (``--resume``) trusts nothing it has not checked, before any
 simulation: the stored files against the fingerprint (a change is refused, naming it),
 the chunk size, each chunk's checksum and identity (a damaged chunk is removed and
-recomputed; a file in ``chunks/`` that is not a chunk is left alone and ignored).
+recomputed; a file in ``chunks/`` that ddmr did not write is left alone and ignored, and a
+``chunks/`` or ``figures/`` that is a link is refused).
 Problems are :class:`SweepError`, one line naming the directory and what is wrong.
 """
 
@@ -48,28 +51,18 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-try:
-    import fcntl
-except ImportError:                       # Windows: no advisory locks
-    fcntl = None
-
 from .. import __version__
 from ..control.protocol import loop_title
 from ..sim.batch import METRIC_KEYS
 from ..sweep.budget import ENVELOPE_RUNS, ENVELOPE_VALUES, SCATTER_RUNS
 from ..sweep.run import TRACE_PERIOD_S, BuiltRuns, build_runs, simulate_runs
 from ..sweep.spec import Column, Fixed, Seed, Sweep, draw_columns, parse_sweep
-from .outputs import atomic_file, output_directory, read_manifest
+from .outputs import OutputError, atomic_file, digest, hold, is_held, output_directory, read_manifest
 
-#: Files a sweep directory gains after it is created (its manifest lists them as patterns),
-#: the hidden temporaries of a write that was killed included.
-SWEEP_PATTERNS = ("chunks/*.npz", "chunks/.*.partial", ".*.partial", "figures/.*.partial", "runs.csv",
-                  "runs.parquet", "summary.json", "metadata.json", "figures/*.png")
 KEY_METRICS = ("max_position_error_late_m", "capture_time_s", "e_y_rms", "tau_R_peak_nm",
                "electrical_energy_j")
 DEFAULT_CHUNK_SIZE = 256
 FINGERPRINT = "fingerprint.json"
-_LOCK = ".sweep.lock"
 _CHUNK = re.compile(r"^([A-Za-z0-9_-]+)_([0-9]{10})-([0-9]{10})\.([0-9a-f]{64})\.npz$")
 
 
@@ -113,10 +106,8 @@ def loop_files(sweep_doc: dict, base_doc: dict) -> dict[str, str]:
     for spec in specs:
         if ":" in spec:
             file = spec.rpartition(":")[0]
-            try:
-                out[file] = _sha256(Path(file).read_bytes())
-            except OSError:
-                out[file] = "missing"
+            entry = digest(file, follow=True)     # (a FIFO or a device is "missing", never read)
+            out[file] = entry[1] if entry is not None else "missing"
     return out
 
 
@@ -175,6 +166,7 @@ class SweepState:
     fingerprint: str
     chunk_size: int
     done: set = dataclasses.field(default_factory=set)       # {(loop, start)} verified chunks
+    paths: dict = dataclasses.field(default_factory=dict)    # {(loop, start): its chunk file}
     notes: list = dataclasses.field(default_factory=list)    # what the check did, one line each
     lock_fd: int | None = None
     _columns: dict | None = None
@@ -211,29 +203,12 @@ class SweepState:
             self.lock_fd = None
 
 
-def _take_lock(path: Path, shown: str, option: str) -> int:
-    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
-    if fcntl is not None:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise SweepError(f"{option} {shown}: another ddmr sweep is running in it now; "
-                             "wait for it to finish") from None
-    return fd
-
-
-def _is_locked(path: Path) -> bool:
-    if fcntl is None or not path.exists():
-        return False
-    fd = os.open(path, os.O_RDONLY)
+def _take_lock(directory: Path, shown: str, option: str) -> int:
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)
-    return False
+        return hold(directory, option, shown)
+    except OutputError:
+        raise SweepError(f"{option} {shown}: another ddmr command is writing in it now (a sweep running?); "
+                         "wait for it to finish") from None
 
 
 def check_new_out(out: Path | str, *, force: bool) -> None:
@@ -243,7 +218,7 @@ def check_new_out(out: Path | str, *, force: bool) -> None:
     manifest = read_manifest(path) if path.is_dir() else None
     if manifest is None or manifest.get("kind") != "sweep":
         return
-    if _is_locked(path / _LOCK):
+    if is_held(path):
         raise SweepError(f"--out {out}: another ddmr sweep is running in it now; wait for it to finish, "
                          "or choose a new directory")
     if not force:
@@ -269,11 +244,11 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
     stored = parse_sweep(sweep_doc, source="sweep.toml")
     fd = built = None
     try:
-        with output_directory(directory, kind="sweep", force=force, patterns=SWEEP_PATTERNS) as target:
+        with output_directory(directory, kind="sweep", force=force) as target:
             if check is not None:
                 built = check()
             tmp = target.tmp
-            fd = _take_lock(tmp / _LOCK, str(directory), "--out")
+            fd = _take_lock(tmp, str(directory), "--out")
             (tmp / "chunks").mkdir()
             (tmp / "base_scenario.toml").write_text(tomli_w.dumps(base_doc))
             (tmp / "sweep.toml").write_text(tomli_w.dumps(sweep_doc))
@@ -294,11 +269,15 @@ def prepare(directory: Path | str, sweep: Sweep, resolved: dict, *, chunk_size: 
 
 
 def _read_doc(path: Path, what: str, option: str, shown: str):
+    from .._files import FileReadError, read_limited
+    from ..scenario.load import MAX_INPUT_BYTES
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError(f"{option} {shown}: {what} is missing; it is what the sweep ran: restore it, or "
-                         "start the sweep again (ddmr sweep SWEEP.toml --out NEW_DIR)") from None
+        return tomllib.loads(read_limited(path, MAX_INPUT_BYTES, what).decode("utf-8"))
+    except FileReadError as exc:
+        if exc.kind == "missing":
+            raise SweepError(f"{option} {shown}: {what} is missing; it is what the sweep ran: restore it, or "
+                             "start the sweep again (ddmr sweep SWEEP.toml --out NEW_DIR)") from None
+        raise SweepError(f"{option} {shown}: {what} {exc.reason}; restore it, or start the sweep again") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
         raise SweepError(f"{option} {shown}: {what} changed since the sweep started (it no longer reads: "
                          f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}); restore it, or "
@@ -324,7 +303,7 @@ def open_sweep(directory: Path | str, *, chunk_size: int | None = None, sweep_fi
     if manifest is None or manifest.get("kind") != "sweep":
         what = "not a ddmr results directory" if manifest is None else f"it holds ddmr {manifest['kind']} results"
         raise SweepError(f"{option} {shown}: not a sweep directory ({what})")
-    fd = _take_lock(directory / _LOCK, shown, option)
+    fd = _take_lock(directory, shown, option)
     try:
         state = _check(directory, shown, option, chunk_size, sweep_file)
     except BaseException:
@@ -335,12 +314,15 @@ def open_sweep(directory: Path | str, *, chunk_size: int | None = None, sweep_fi
 
 
 def _check(directory: Path, shown: str, option: str, chunk_size, sweep_file) -> SweepState:
+    from .._files import FileReadError, read_limited
     try:
-        fpdoc = json.loads((directory / FINGERPRINT).read_text(encoding="utf-8"))
+        fpdoc = json.loads(read_limited(directory / FINGERPRINT, 1 << 30, FINGERPRINT).decode("utf-8"))
         ok = (isinstance(fpdoc, dict) and isinstance(fpdoc.get("sweep"), dict) and isinstance(fpdoc.get("base"), dict)
               and isinstance(fpdoc.get("chunk_size"), int) and fpdoc["chunk_size"] >= 1
               and isinstance(fpdoc.get("fingerprint"), str))
-    except FileNotFoundError:
+    except FileReadError as exc:
+        if exc.kind != "missing":
+            raise SweepError(f"{option} {shown}: {FINGERPRINT} {exc.reason}; start the sweep again") from None
         raise SweepError(f"{option} {shown}: {FINGERPRINT} is missing, so what the sweep ran cannot be checked "
                          "(a sweep started by an older ddmr?); start it again") from None
     except (OSError, UnicodeDecodeError, ValueError, RecursionError):
@@ -436,32 +418,35 @@ def _verify_chunk(state: SweepState, path: Path, m: re.Match) -> str | None:
     return None
 
 
-def _is_temporary(path: Path) -> bool:
-    """A temporary of :func:`atomic_file` (``.NAME.XXXX.partial``), left by a killed write."""
-    return path.name.startswith(".") and path.name.endswith(".partial") and path.is_file() and not path.is_symlink()
-
-
 def _scan_chunks(state: SweepState) -> None:
-    chunks = state.directory / "chunks"
-    chunks.mkdir(exist_ok=True)
-    for folder in (state.directory, state.directory / "figures"):
-        if folder.is_dir():
-            for path in folder.iterdir():
-                if _is_temporary(path):
-                    path.unlink(missing_ok=True)
-    for path in sorted(chunks.iterdir()):
+    """Verify the chunks on disk (:attr:`SweepState.done`, :attr:`SweepState.paths`); remove
+    the temporaries of writes that were killed and the damaged chunks (files ddmr wrote under
+    those names, changed since). Nothing is followed through a symbolic link, and a file
+    ddmr did not write is left alone."""
+    manifest = read_manifest(state.directory) or {"files": {}, "partial": set()}
+    for name in ("chunks", "figures"):
+        sub = state.directory / name
+        if sub.is_symlink() or (sub.exists() and not sub.is_dir()):
+            raise SweepError(f"--resume {state.shown}: {name}/ is not the directory ddmr made (a link or a file); "
+                             "ddmr does not write through it: restore it, or start the sweep again")
+    (state.directory / "chunks").mkdir(exist_ok=True)
+    for rel in sorted(manifest["partial"]):
+        path = state.directory / rel
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
+    for path in sorted((state.directory / "chunks").iterdir()):
         name = path.name
-        if _is_temporary(path):
-            path.unlink(missing_ok=True)
-            continue
+        rel = f"chunks/{name}"
         m = _CHUNK.match(name)
-        if m is None or not path.is_file() or path.is_symlink():
-            state.notes.append(f"{state.shown}/chunks/{name}: not a chunk of this sweep; left alone and ignored")
+        if m is None or not path.is_file() or path.is_symlink() or rel not in manifest["files"]:
+            if rel not in manifest["partial"]:
+                state.notes.append(f"{state.shown}/chunks/{name}: not a chunk of this sweep; left alone and ignored")
             continue
         why = _verify_chunk(state, path, m)
         key = (_loop_of(state, m.group(1)), int(m.group(2)))
         if why is None and key not in state.done:
             state.done.add(key)
+            state.paths[key] = path
             continue
         if why is None:
             why = "a second copy of a chunk"
@@ -508,8 +493,10 @@ def compute(state: SweepState, *, progress=None, scheduler: str | None = None) -
     def store(loop, start, stop, res):
         nonlocal done
         data = _chunk_bytes(state, loop, start, stop, res)
-        atomic_file(state.chunk_path(loop, start, stop, _sha256(data)), lambda p: p.write_bytes(data))
+        path = state.chunk_path(loop, start, stop, _sha256(data))
+        atomic_file(path, lambda p: p.write_bytes(data), root=state.directory)
         state.done.add((loop, start))
+        state.paths[(loop, start)] = path
         done += stop - start
         if progress is not None:
             progress(stop - start)
@@ -524,40 +511,50 @@ def compute(state: SweepState, *, progress=None, scheduler: str | None = None) -
             store(loop, start, stop, res)
         return done
     from dask.distributed import Client, as_completed
+
+    from ..sweep.scheduler import CONNECT_TIMEOUT_S
     pending = iter(jobs)
-    with Client(scheduler) as client:
-        futures, running = {}, as_completed()
+    try:
+        # (the address was checked before the directory was made: ddmr.sweep.scheduler)
+        with Client(scheduler, timeout=CONNECT_TIMEOUT_S) as client:
+            futures, running = {}, as_completed()
 
-        def submit(job):
-            loop, start, stop = job
-            future = client.submit(compute_chunk, state.resolved, loop, start, stop, values(start, stop), pure=False)
-            futures[future] = job
-            running.add(future)
+            def submit(job):
+                loop, start, stop = job
+                future = client.submit(compute_chunk, state.resolved, loop, start, stop, values(start, stop),
+                                       pure=False)
+                futures[future] = job
+                running.add(future)
 
-        for job in itertools.islice(pending, _IN_FLIGHT):     # a bounded number of chunks in flight
-            submit(job)
-        for future in running:
-            store(*futures.pop(future), future.result())
-            job = next(pending, None)
-            if job is not None:
+            for job in itertools.islice(pending, _IN_FLIGHT):     # a bounded number of chunks in flight
                 submit(job)
+            for future in running:
+                store(*futures.pop(future), future.result())
+                job = next(pending, None)
+                if job is not None:
+                    submit(job)
+    except ImportError as exc:          # raised on a worker that lacks ddmr (or one of its modules)
+        raise SweepError(f"{state.shown}: a Dask worker cannot import {exc.name or 'ddmr'} after {done:,} runs: "
+                         "install ddmr on every worker (pip install 'ddmr[dask]'), then run ddmr sweep --resume "
+                         f"{state.shown} --engine dask --scheduler ADDRESS") from None
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"{state.shown}: lost the Dask scheduler {scheduler} after {done:,} runs "
+                         f"({exc.__class__.__name__}); what is done is kept: run ddmr sweep --resume "
+                         f"{state.shown} --engine dask --scheduler ADDRESS to go on") from None
     return done
 
 
 # ---------------------------------------------------------------------------- assembling
 
 def _chunk_files(state: SweepState, loop: str) -> list[tuple[int, int, Path]]:
-    found = {}
-    for path in (state.directory / "chunks").iterdir():
-        m = _CHUNK.match(path.name)
-        if m and m.group(1) == chunk_label(loop):
-            found.setdefault(int(m.group(2)), (int(m.group(2)), int(m.group(3)), path))
+    """The verified (or just written) chunk files of ``loop``, in order: (start, stop, path)."""
     out = []
     for _, start, stop in [c for c in state.chunks() if c[0] == loop]:
-        if start not in found or found[start][1] != stop:
+        path = state.paths.get((loop, start))
+        if path is None or not path.is_file():
             raise SweepError(f"{state.shown}: the chunk of runs {start}-{stop - 1} of {loop} is missing; "
                              f"run ddmr sweep --resume {state.shown} to simulate it")
-        out.append(found[start])
+        out.append((start, stop, path))
     return out
 
 
@@ -601,10 +598,10 @@ def assemble(state: SweepState) -> dict:
         files[loop] = _chunk_files(state, loop)
         parts = [_load(p, (*METRIC_KEYS, "ok"), state.shown) for _, _, p in files[loop]]
         per_loop[loop] = {k: np.concatenate([p[k] for p in parts]) for k in (*METRIC_KEYS, "ok")}
-    atomic_file(directory / "runs.csv", lambda p: _write_csv(p, per_loop, columns, n))
-    atomic_file(directory / "runs.parquet", lambda p: _write_parquet(p, per_loop, columns, n))
+    atomic_file(directory / "runs.csv", lambda p: _write_csv(p, per_loop, columns, n), root=directory)
+    atomic_file(directory / "runs.parquet", lambda p: _write_parquet(p, per_loop, columns, n), root=directory)
     summary = {loop: _summary(m) for loop, m in per_loop.items()}
-    atomic_file(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
+    atomic_file(directory / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"), root=directory)
     pick = subset(n, envelope_runs(n, state))
     traces = {loop: _traces(files[loop], pick, state.shown) for loop in sweep.controllers}
     law = loop_title((state.resolved.get("controller") or {}).get("tracking", "kbbc"))
@@ -612,7 +609,7 @@ def assemble(state: SweepState) -> dict:
     meta = dict(ddmr_version=__version__, status="complete", runs=n, controllers=list(per_loop),
                 seed=sweep.seed, chunk_size=state.chunk_size, fingerprint=state.fingerprint,
                 finished_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    atomic_file(directory / "metadata.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+    atomic_file(directory / "metadata.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"), root=directory)
     return summary
 
 
@@ -721,7 +718,7 @@ def _figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, column
     directory.mkdir(exist_ok=True)
 
     def save(fig, name):
-        atomic_file(directory / name, lambda p: fig.savefig(p, dpi=110, format="png"))
+        atomic_file(directory / name, lambda p: fig.savefig(p, dpi=110, format="png"), root=directory.parent)
         plt.close(fig)
         return [directory / name]
 

@@ -21,8 +21,11 @@ nothing is pruned). The search space: every gain the loop declares ``log=True``,
 scale from 1/30 to 30 times the scenario's value (within the declared bounds), or the
 ranges given with ``--range KEY=LO:HI``. The scenario's own gains are the first trial.
 
-The study lives in ``DIR/study.db`` (SQLite): ``ddmr tune --resume DIR`` continues it, after
-checking that the scenario and the sweep file are the ones it started with.
+The study lives in ``DIR/study.db`` (SQLite), a results directory like any other ddmr
+writes (:mod:`ddmr.analysis.outputs`: claimed, locked while the study runs, every file in its
+manifest or journal). ``ddmr tune --resume DIR`` continues it, after checking every file
+the study depends on against ``tune.json``: the scenario file, the sweep file, what they
+resolve to (a waypoint file's points included) and a user's velocity-loop file.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ RANGE_FACTOR = 30.0                # default search range: value / 30 .. value *
 SETTINGS = "tune.json"
 STUDY = "study.db"
 HELD_OUT_SEED_OFFSET = 1_000_003   # the held-out draws: the sweep's seed plus this
+MAX_HELD_OUT = 10_000_000          # held-out runs at most (a sweep's own limit of runs)
 
 
 class TuneError(ValueError):
@@ -59,7 +63,27 @@ class Knob:
 
 
 def _digest(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    from .outputs import digest
+    entry = digest(path, follow=True)
+    if entry is None:
+        raise TuneError(f"{path}: not a regular file")
+    return entry[1]
+
+
+def _canonical_sha256(doc) -> str:
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def dependencies(settings: dict, robust: "Robust") -> dict:
+    """The fingerprints of everything the study's numbers depend on: the scenario and sweep
+    files, the resolved base (the waypoints a file gives included) and a user's loop file."""
+    loop = settings["loop"]
+    files = {}
+    if ":" in loop:
+        file = loop.rpartition(":")[0]
+        files[file] = _digest(Path(file)) if Path(file).is_file() else "missing"
+    return dict(scenario_sha256=_digest(Path(settings["scenario"])), sweep_sha256=_digest(Path(settings["sweep"])),
+                resolved_sha256=_canonical_sha256(robust.resolved), loop_files=files)
 
 
 def knobs(scenario, loop: str, ranges: dict[str, tuple[float, float]], only=None) -> list[Knob]:
@@ -139,11 +163,15 @@ class Robust:
         if runs is not None:
             update["runs"] = int(runs)
         self.sweep = sweep.model_copy(update=update)
-        resolved = resolve_base(doc, source=str(scenario_path), base_dir=Path(scenario_path).parent)
+        self.resolved = resolved = resolve_base(doc, source=str(scenario_path), base_dir=Path(scenario_path).parent)
         columns = draw_columns(self.sweep)
         n = self.sweep.runs
         values = {k: col.take(0, n) for k, col in columns.items()}
-        self.runs = build_runs(resolved, loop, values, first=0, count=n)
+        from ..scenario.keys import KeyPathError
+        try:
+            self.runs = build_runs(resolved, loop, values, first=0, count=n)
+        except KeyPathError as exc:      # a key of the robustness set the scenario does not have
+            raise TuneError(f"--robust {sweep_path}: {exc} (in the scenario {scenario_path})") from None
         self.section = self.scenario.controller.loop_section().model_dump()
         self.loop_class = self.scenario.controller.loop_class
         self.period = float(self.scenario.simulation.control_period_s)
@@ -224,16 +252,24 @@ def run_study(settings: dict, directory: Path, *, trials: int, progress=None, ro
     document. ``progress(done, total, best)`` after each trial."""
     import optuna
     from . import stability
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    from .outputs import record_file
+    # ERROR: a Ctrl-C in a trial is not logged with optuna's traceback ("Trial N failed ...")
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
     robust = robustness_set(settings) if robust is None else robust
     ks = [Knob(**k) for k in settings["knobs"]]
     n_obj = len(settings["objectives"])
     u_max = robust.runs[0][1].plant.input_limit
     speed = stability.default_speed(robust.runs[0][1])
     storage = f"sqlite:///{(directory / STUDY).resolve()}"
-    study = optuna.create_study(study_name="ddmr", storage=storage, load_if_exists=True,
-                                directions=["minimize"] * n_obj,
-                                sampler=_sampler(settings["sampler"], n_obj, settings["seed"]))
+    try:
+        study = optuna.create_study(study_name="ddmr", storage=storage, load_if_exists=True,
+                                    directions=["minimize"] * n_obj,
+                                    sampler=_sampler(settings["sampler"], n_obj, settings["seed"]))
+    except Exception as exc:           # noqa: BLE001 - a damaged database: SQLAlchemy's or optuna's error
+        if isinstance(exc, TuneError):
+            raise
+        raise TuneError(f"{directory / STUDY}: cannot open the study ({exc.__class__.__name__}: "
+                        f"{str(exc).splitlines()[0][:120] if str(exc) else ''}); start a new one") from None
     if not study.trials:
         study.enqueue_trial({k.key: k.start for k in ks})
     analysable = [True]
@@ -259,13 +295,17 @@ def run_study(settings: dict, directory: Path, *, trials: int, progress=None, ro
                    for t in study.trials)
 
     def callback(study_, trial):
+        record_file(directory, STUDY)              # the study as ddmr left it (its manifest's journal)
         if progress is not None:
             best = min((t.values[0] for t in study_.trials if t.state == optuna.trial.TrialState.COMPLETE),
                        default=math.nan)
             progress(done(), trials, best)
     remaining = trials - done()
-    if remaining > 0:
-        study.optimize(objective, n_trials=remaining, callbacks=[callback])
+    try:
+        if remaining > 0:
+            study.optimize(objective, n_trials=remaining, callbacks=[callback])
+    finally:
+        record_file(directory, STUDY)
     wall = time.perf_counter() - t0
     return finish(settings, directory, study, robust, ks, wall=wall, analysable=analysable[0])
 
@@ -297,7 +337,7 @@ def finish(settings, directory: Path, study, robust: Robust, ks, *, wall: float,
     for k, v in gains.items():
         set_key(doc, parse_key(f"controller.{robust.loop_class.name}.{k}"), float(v))
     tuned = validate_data(doc, source="tuned", base_dir=scenario_path.parent)
-    atomic_file(directory / "tuned.toml", lambda p: p.write_text(resolved_toml(tuned)))
+    atomic_file(directory / "tuned.toml", lambda p: p.write_text(resolved_toml(tuned)), root=directory)
     # held out: fresh draws of the same distributions, the starting and the tuned gains
     held = Robust(scenario_path, settings["set"], Path(settings["sweep"]), settings["loop"],
                   seed_offset=HELD_OUT_SEED_OFFSET, runs=settings["held_out_runs"])
@@ -332,9 +372,9 @@ def finish(settings, directory: Path, study, robust: Robust, ks, *, wall: float,
                              tuned=held_scores["tuned"]),
                pareto=[dict(number=t.number, values=list(t.values), params=t.params) for t in study.best_trials]
                if n_obj > 1 else None, importance=importance, trials=trials)
-    atomic_file(directory / "tuning.json", lambda p: p.write_text(json.dumps(out, indent=2, default=float) + "\n"))
+    atomic_file(directory / "tuning.json", lambda p: p.write_text(json.dumps(out, indent=2, default=float) + "\n"), root=directory)
     from .tune_report import build
-    atomic_file(directory / "report.html", lambda p: p.write_text(build(out, held_metrics), encoding="utf-8"))
+    atomic_file(directory / "report.html", lambda p: p.write_text(build(out, held_metrics), encoding="utf-8"), root=directory)
     return out
 
 
@@ -357,24 +397,112 @@ def new_settings(scenario_path, overrides, loop: str, sweep_path, *, objectives,
         if not (math.isfinite(w) and w >= 0):
             raise TuneError(f"{name}: must be a finite length >= 0 [m], got {w!r}")
     ks = knobs(scenario, loop, ranges, params)
+    if held_out_runs is not None and not (isinstance(held_out_runs, int) and 1 <= held_out_runs <= MAX_HELD_OUT):
+        raise TuneError(f"--held-out: must be a whole number of runs from 1 to {MAX_HELD_OUT:,}, got {held_out_runs!r}")
     return dict(scenario=str(scenario_path), scenario_sha256=_digest(scenario_path), set=list(overrides),
                 sweep=str(sweep_path), sweep_sha256=_digest(sweep_path), loop=loop, objectives=list(objectives),
                 sampler=sampler, seed=int(seed), knobs=[dataclasses.asdict(k) for k in ks],
                 penalty_saturation_m=float(penalty_saturation_m), penalty_chatter_m=float(penalty_chatter_m),
-                held_out_runs=int(held_out_runs or sweep.runs))
+                held_out_runs=int(sweep.runs if held_out_runs is None else held_out_runs))
 
 
-def load_settings(directory: Path) -> dict:
-    """The settings of the study in ``directory``, its files checked unchanged."""
-    path = Path(directory) / SETTINGS
-    if not path.is_file() or not (Path(directory) / STUDY).is_file():
-        raise TuneError(f"--resume {directory}: holds no ddmr tune study ({SETTINGS} and {STUDY})")
-    settings = json.loads(path.read_text())
+_SETTINGS_TYPES = dict(scenario=str, scenario_sha256=str, set=list, sweep=str, sweep_sha256=str, loop=str,
+                       objectives=list, sampler=str, seed=int, knobs=list, penalty_saturation_m=(int, float),
+                       penalty_chatter_m=(int, float), held_out_runs=int, trials=int, resolved_sha256=str,
+                       loop_files=dict)
+
+
+def _check_settings(doc, shown: str) -> dict:
+    """``tune.json`` as ddmr wrote it, or :class:`TuneError` naming the first key that is not."""
+    def bad(key, what, value):
+        text = repr(value)
+        text = text if len(text) <= 40 else text[:37] + "..."
+        raise TuneError(f"--resume {shown}: {SETTINGS}: {key}: expected {what}, got {text}; the file is damaged: "
+                        "start a new study in another directory")
+    if not isinstance(doc, dict):
+        bad("(the whole file)", "a JSON object", doc)
+    for key, kind in _SETTINGS_TYPES.items():
+        value = doc.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            bad(key, f"{'a number' if kind == (int, float) else kind.__name__}", value)
+    if doc["objectives"] not in (["error"], ["error", "energy"]):
+        bad("objectives", '["error"] or ["error", "energy"]', doc["objectives"])
+    if doc["sampler"] not in ("tpe", "cmaes"):
+        bad("sampler", '"tpe" or "cmaes"', doc["sampler"])
+    if not all(isinstance(o, str) for o in doc["set"]):
+        bad("set", "a list of KEY=VALUE strings", doc["set"])
+    for key in ("penalty_saturation_m", "penalty_chatter_m"):
+        if not (math.isfinite(doc[key]) and doc[key] >= 0):
+            bad(key, "a finite number >= 0", doc[key])
+    if not 1 <= doc["held_out_runs"] <= MAX_HELD_OUT:
+        bad("held_out_runs", f"a whole number from 1 to {MAX_HELD_OUT:,}", doc["held_out_runs"])
+    if doc["trials"] < 1:
+        bad("trials", "a whole number >= 1", doc["trials"])
+    if not doc["knobs"]:
+        bad("knobs", "at least one gain", doc["knobs"])
+    for i, k in enumerate(doc["knobs"]):
+        num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
+        if not (isinstance(k, dict) and set(k) == {"key", "low", "high", "log", "start"} and isinstance(k["key"], str)
+                and isinstance(k["log"], bool) and all(num(k[f]) for f in ("low", "high", "start"))):
+            bad(f"knobs[{i}]", "{key, low, high, log, start}", k)
+        if not (k["low"] < k["high"] and k["low"] <= k["start"] <= k["high"] and (k["low"] > 0 or not k["log"])):
+            bad(f"knobs[{i}]", "low < high, start within them (low > 0 on a log scale)", k)
+    return doc
+
+
+def load_settings(directory: Path, shown: str | None = None) -> dict:
+    """The settings of the study in ``directory``: ``tune.json`` checked against the
+    directory's manifest (byte for byte as ddmr wrote it) and in every key, ``study.db`` an
+    SQLite database, the scenario and sweep files unchanged (the rest of the study's
+    dependencies: :func:`check_dependencies`)."""
+    from ..scenario.load import MAX_INPUT_BYTES
+    from .outputs import digest, read_manifest
+    directory = Path(directory)
+    shown = shown or str(directory)
+    manifest = read_manifest(directory) if directory.is_dir() else None
+    if manifest is None or manifest["kind"] != "tune":
+        what = ("it is not a directory" if not directory.is_dir() else "not a ddmr results directory"
+                if manifest is None else f"it holds ddmr {manifest['kind']} results")
+        raise TuneError(f"--resume {shown}: holds no ddmr tune study ({what})")
+    path, study = directory / SETTINGS, directory / STUDY
+    entry = digest(path)
+    if entry is None or entry not in manifest["files"].get(SETTINGS, set()):
+        raise TuneError(f"--resume {shown}: {SETTINGS} is " + ("missing or not a file" if entry is None else
+                        "not the file ddmr wrote (edited or damaged)") + "; start a new study in another directory")
+    if entry[0] > MAX_INPUT_BYTES:
+        raise TuneError(f"--resume {shown}: {SETTINGS}: larger than {MAX_INPUT_BYTES:,} bytes; not a file ddmr wrote")
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise TuneError(f"--resume {shown}: {SETTINGS}: not JSON ({exc.__class__.__name__}); the file is damaged: "
+                        "start a new study in another directory") from None
+    settings = _check_settings(doc, shown)
+    head = b""
+    if digest(study) is not None:
+        with open(study, "rb") as fh:
+            head = fh.read(16)
+    if head != b"SQLite format 3\x00":
+        raise TuneError(f"--resume {shown}: {STUDY} is " + ("missing or not a file" if digest(study) is None else
+                        "not an SQLite database") + "; the study cannot be continued: start a new one")
     for key, what in (("scenario", "the scenario"), ("sweep", "the sweep file")):
         p = Path(settings[key])
-        if not p.is_file():
-            raise TuneError(f"--resume {directory}: {what} {p} is gone")
+        if digest(p, follow=True) is None:
+            raise TuneError(f"--resume {shown}: {what} {p} is gone (or not a file)")
         if _digest(p) != settings[f"{key}_sha256"]:
-            raise TuneError(f"--resume {directory}: {what} {p} changed since the study began; a study continues "
+            raise TuneError(f"--resume {shown}: {what} {p} changed since the study began; a study continues "
                             "only on the same problem: start a new one in another directory")
     return settings
+
+
+def check_dependencies(settings: dict, robust: Robust, shown: str) -> None:
+    """Refuse to continue a study whose problem changed: a waypoint file the scenario names,
+    or a user's velocity-loop file, edited since the study began."""
+    now = dependencies(settings, robust)
+    for file, sha in settings["loop_files"].items():
+        if now["loop_files"].get(file) != sha:
+            raise TuneError(f"--resume {shown}: the velocity loop {file} changed since the study began (or is "
+                            "gone); restore it, or start a new study in another directory")
+    if now["resolved_sha256"] != settings["resolved_sha256"]:
+        raise TuneError(f"--resume {shown}: what the scenario {settings['scenario']} resolves to changed since the "
+                        "study began (a file it names, such as its waypoints, was edited); restore it, or start a "
+                        "new study in another directory")
