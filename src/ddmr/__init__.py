@@ -14,6 +14,8 @@ import importlib
 __version__ = "0.1.0"
 #: Whether a first run says on stderr that it compiles the kernels (the command line sets it).
 ANNOUNCE_COMPILES = False
+#: Whether importing a user's velocity loop says so on stderr (the command line sets it).
+ANNOUNCE_USER_CODE = False
 
 _EXPORTS = {
     "control": ("Backstepping", "PIDGains", "PIDVelocity", "SlidingModeVelocity", "TrackingController",

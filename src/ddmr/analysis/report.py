@@ -127,23 +127,53 @@ def _symbols(d: dict, table: dict) -> str:
                      else f"{k} {_g(v)}" for k, v in d.items())
 
 
-def _controller(s: dict) -> tuple[str, str, str]:
+def _plugin(loop: str, meta: dict) -> dict | None:
+    """What a run's ``metadata.json`` stores of the user's loop ``loop`` that ran (``plugin``:
+    title, parameters; ``ddmr run`` writes it), or, for a run drawn in the process that ran
+    it (``ddmr compare``), the same of the loop that process imported. Never imports it."""
+    from ..control.user import loaded_info
+    info = meta.get("plugin")
+    if isinstance(info, dict) and info.get("spec") == loop and isinstance(info.get("name"), str):
+        return info
+    return loaded_info(loop)
+
+
+def _plugin_gains(gains: dict, info: dict) -> str:
+    """A user's loop's section as its declarations name it: ``symbol = value unit``."""
+    params = info.get("parameters") if isinstance(info.get("parameters"), dict) else {}
+    parts = []
+    for k, v in gains.items():
+        d = params.get(k) if isinstance(params.get(k), dict) else {}
+        symbol = d.get("symbol") if isinstance(d.get("symbol"), str) and d.get("symbol") else k
+        unit = d.get("unit") if isinstance(d.get("unit"), str) and d.get("unit") not in ("", "-") else ""
+        if not isinstance(v, dict):
+            parts.append(f"{symbol} = {_g(v)}{' ' + unit if unit else ''}")
+    return ", ".join(parts)
+
+
+def _controller(s: dict, meta: dict | None = None) -> tuple[str, str, str]:
     """(``"TRACKING + LOOP"``, the tracking law's gains, the velocity loop's gains)."""
     from ..control.protocol import REGISTRY, TRACKING_REGISTRY, loop_title
     c = s.get("controller", {})
     loop = c.get("velocity_loop", "pid")
     law = TRACKING_REGISTRY.get(c.get("tracking", "kbbc"))
     law_key = law.section_key() if law is not None else "kinematic"
+    title = loop_title(loop)
     if ":" in loop:                 # a user's FILE.py:CLASS: its section is the one that is not ddmr's
         ddmrs = {"velocity_loop", "tracking", *(t.section_key() for t in TRACKING_REGISTRY.values())}
         own = [k for k in c if k not in ddmrs and not getattr(REGISTRY.get(k), "builtin", False)]
-        gains = c[own[0]] if own else {}
+        gains = c[own[0]] if own and isinstance(c[own[0]], dict) else {}
+        info = _plugin(loop, meta or {})
+        if info is not None:
+            title = info["title"] if isinstance(info.get("title"), str) and info.get("title") else title
+            return (f"{loop_title(c.get('tracking', 'kbbc'))} + {title}", _kv(c.get(law_key, {})),
+                    _plugin_gains(gains, info))
     else:
         gains = c.get(loop, {})
     text = _kv(gains)
     if loop == "pid" and gains.get("angular"):
         text += "; ω channel: " + _kv(gains["angular"])
-    return f"{loop_title(c.get('tracking', 'kbbc'))} + {loop_title(loop)}", _kv(c.get(law_key, {})), text
+    return f"{loop_title(c.get('tracking', 'kbbc'))} + {title}", _kv(c.get(law_key, {})), text
 
 
 def _disturbances(s: dict) -> str:
@@ -183,7 +213,7 @@ def scenario_rows(runs) -> list[tuple[str, list[str]]]:
         traj = s.get("trajectory", {})
         rows["trajectory"].append(f"{traj.get('kind', '?')}: " + _kv(traj, skip=("kind", "points_m"))
                                   + (f", {len(traj['points_m'])} waypoints" if "points_m" in traj else ""))
-        name, law_gains, gains = _controller(s)
+        name, law_gains, gains = _controller(s, r.meta)
         rows["controller"].append(name)
         rows["tracking-law gains"].append(law_gains)
         rows["velocity-loop gains"].append(gains)

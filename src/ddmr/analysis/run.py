@@ -45,9 +45,26 @@ def resolved_toml(scenario: Scenario) -> str:
 
 
 def divergence_reason(result: SimResult) -> str:
+    """``diverged at t = T s: x=..., y=..., ...`` (the plant's state where it was found bad),
+    led by what was not finite where that was not the plant's state: the last sample's
+    command (``v_c, ω_c``, the wheel inputs) or a slot of the controller's state
+    (:func:`ddmr.sim.engine.divergence_cause`)."""
     t = result.diverged_at_s
-    state = ", ".join(f"{k}={result[k][-1]:.6g}" for k in result.meta["plant"].state_labels)
-    return f"diverged at t = {t:.6g} s: {state}"
+    labels = result.meta["plant"].state_labels
+    state = ", ".join(f"{k}={result[k][-1]:.6g}" for k in labels)
+    cause = result.meta.get("divergence") or {}
+    lead = []
+    if cause.get("command"):
+        lead.append(f"the command {', '.join(f'{n} = {v:g}' for n, v in cause['command'])} of the sample at "
+                    f"t = {cause['command_t_s']:.6g} s is not finite")
+    from ..model.plant import KERNEL_STATE
+    plant = {v.label for v in KERNEL_STATE}
+    slots = [(n, v) for n, v in cause.get("state", ()) if n not in plant]
+    if slots:
+        lead.append(f"the controller's state {', '.join(f'{n} = {v:g}' for n, v in slots)} is not finite")
+    if not lead:
+        return f"diverged at t = {t:.6g} s: {state}"
+    return f"diverged at t = {t:.6g} s: {' and '.join(lead)}; the plant's state: {state}"
 
 
 _BLOCK_ROWS = 200_000       # rows converted and written at a time
@@ -114,11 +131,18 @@ def max_run_memory_bytes() -> int:
 @dataclasses.dataclass(frozen=True)
 class RunEstimate:
     """What a run will take, before it runs: ``samples`` logged, peak ``memory_bytes`` and
-    ``output_bytes`` on disk (the time series; figures are small)."""
+    ``output_bytes`` on disk (the time series; figures are small), and its work:
+    ``integrator_steps`` of the compiled plant (samples × substeps; 0 for a MuJoCo plant),
+    ``solve_steps`` of a planner (NMPC: solves × horizon steps), ``physics_steps`` of a
+    MuJoCo plant, and ``work_s``, the seconds they take at the measured costs below."""
 
     samples: int
     memory_bytes: int
     output_bytes: int
+    integrator_steps: int = 0
+    solve_steps: int = 0
+    physics_steps: int = 0
+    work_s: float = 0.0
 
     def describe(self) -> str:
         return (f"{self.samples:,} samples: about {_gb(self.memory_bytes)} of memory and "
@@ -144,8 +168,42 @@ _CSV_BYTES_PER_VALUE = 22.0         # the shortest exact text of a float and its
 _PARQUET_BYTES_PER_VALUE = 8.2      # a float64 uncompressed and its share of the metadata (4.6-6.8 measured)
 
 
+# Work per run, bounded as its memory is: each kind of step at most about an hour of work.
+# Measured on this project's 2-core machine (2026-12-22, shared by other jobs; the paper
+# scenario, best of 3): one RK4 integrator step of the compiled plant 0.42 us sampled (5 s at
+# substeps 100 against 4) and 2.4 us continuous (the controller at each of its 4 stages); one
+# NMPC solve 0.2 to 2.7 ms per horizon step (N = 20 at 20 Hz: 7.7 ms a solve, 8 IPOPT
+# iterations; N = 200 at 1 kHz: 466 ms, at its 100 iterations; issue 21 measured 212 ms at N
+# = 200), about 1 ms taken; one MuJoCo step 8 to 19 us (timestep_s = 1e-6 for 0.1 s: 1.9 s;
+# issue 21: 72 s for 9 ms at 1e-9), 15 us taken.
+STEP_COST_S = {"sampled": 0.42e-6, "continuous": 2.4e-6}
+SOLVE_STEP_COST_S = 1e-3
+PHYSICS_STEP_COST_S = 15e-6
+#: The most integrator steps (samples × substeps) of one run, by simulation.mode: about an hour each.
+MAX_INTEGRATOR_STEPS = {"sampled": 8_000_000_000, "continuous": 1_500_000_000}
+#: The most NMPC solve steps (solves × horizon_steps) of one run: about an hour.
+MAX_SOLVE_STEPS = 3_000_000
+#: The most MuJoCo steps (duration_s / plant.timestep_s) of one run: about an hour.
+MAX_PHYSICS_STEPS = 200_000_000
+
+
+def _work(scenario: Scenario, samples: int) -> tuple[int, int, int]:
+    """(integrator steps, solve steps, physics steps) of ``scenario``'s run of ``samples``."""
+    sim = scenario.simulation
+    n_steps = samples - 1
+    backend = scenario.plant.settings()
+    integrator = 0 if backend is not None else n_steps * resolved_substeps(scenario)
+    physics = 0 if backend is None else backend.physics_steps(n_steps * sim.control_period_s)
+    solve = 0
+    if getattr(scenario.controller.tracking_class, "solve_steps", None) is not None:     # a planner (NMPC)
+        law = build(scenario).controller.kinematic
+        solve = law.solve_steps(sim.control_period_s, n_steps)
+    return integrator, solve, physics
+
+
 def estimate_run(scenario: Scenario) -> RunEstimate:
-    """:class:`RunEstimate` of ``scenario`` (from its duration, period, mode and outputs)."""
+    """:class:`RunEstimate` of ``scenario`` (from its duration, period, mode, substeps,
+    tracking law, plant model and outputs)."""
     sim = scenario.simulation
     samples = int(round(sim.duration_s / sim.control_period_s)) + 1
     ref_rows = 2 * resolved_substeps(scenario) if sim.mode == "continuous" else 1
@@ -154,12 +212,61 @@ def estimate_run(scenario: Scenario) -> RunEstimate:
     columns = len(SIGNAL_UNITS) if signals == "all" else len(set(signals) | {"t"})
     per_value = ((_CSV_BYTES_PER_VALUE if scenario.output.csv else 0.0)
                  + (_PARQUET_BYTES_PER_VALUE if scenario.output.parquet else 0.0))
-    return RunEstimate(samples, int(memory), int(samples * columns * per_value))
+    integrator, solve, physics = _work(scenario, samples)
+    work = (integrator * STEP_COST_S[sim.mode] + solve * SOLVE_STEP_COST_S + physics * PHYSICS_STEP_COST_S)
+    return RunEstimate(samples, int(memory), int(samples * columns * per_value), integrator, solve, physics, work)
+
+
+def _hours(seconds: float) -> str:
+    """A duration of work, as a person reads it: ``40 s``, ``12 min``, ``5.5 h``, ``24 days``."""
+    if seconds < 90:
+        return f"{seconds:.2g} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.2g} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.2g} h"
+    return f"{seconds / 86400:.2g} days"
+
+
+def check_run_work(scenario: Scenario, est: RunEstimate | None = None) -> RunEstimate:
+    """Raise :class:`ValueError` (one line with the estimate) if ``scenario``'s run would take
+    more integrator steps than :data:`MAX_INTEGRATOR_STEPS`, NMPC solve steps than
+    :data:`MAX_SOLVE_STEPS` or MuJoCo steps than :data:`MAX_PHYSICS_STEPS`."""
+    est = estimate_run(scenario) if est is None else est
+    sim = scenario.simulation
+    run = f"{sim.duration_s:g} s at {sim.control_period_s:g} s per sample"
+    limit = MAX_INTEGRATOR_STEPS[sim.mode]
+    if est.integrator_steps > limit:
+        substeps = est.integrator_steps // max(1, est.samples - 1)
+        how = f"{substeps} substeps" + (' ("auto")' if sim.substeps == "auto" else "")
+        cost = est.integrator_steps * STEP_COST_S[sim.mode]
+        raise ValueError(f"simulation.substeps: {run} and {how} is {est.integrator_steps:,} integrator steps, "
+                         f"about {_hours(cost)} of work ({1e6 * STEP_COST_S[sim.mode]:g} us a step {sim.mode}), "
+                         f"more than the limit of {limit:,} (about an hour); lower simulation.substeps, shorten "
+                         "simulation.duration_s or lengthen simulation.control_period_s")
+    if est.solve_steps > MAX_SOLVE_STEPS:
+        cls = scenario.controller.tracking_class
+        law = build(scenario).controller.kinematic
+        key = f"controller.{cls.section_key()}"
+        raise ValueError(f"{key}.horizon_steps: {law.solves(sim.control_period_s, est.samples - 1):,} solves "
+                         f"({law.rate_hz:g} Hz for {sim.duration_s:g} s) of {law.horizon_steps} horizon steps is "
+                         f"{est.solve_steps:,} solve steps, about {_hours(est.solve_steps * SOLVE_STEP_COST_S)} of "
+                         f"work (about {1e3 * SOLVE_STEP_COST_S:g} ms a horizon step), more than the limit of "
+                         f"{MAX_SOLVE_STEPS:,} (about an hour); lower {key}.rate_hz or {key}.horizon_steps, or "
+                         "shorten simulation.duration_s")
+    if est.physics_steps > MAX_PHYSICS_STEPS:
+        raise ValueError(f"plant.timestep_s: {sim.duration_s:g} s in MuJoCo steps of {scenario.plant.timestep_s:g} s "
+                         f"is {est.physics_steps:,} physics steps, about "
+                         f"{_hours(est.physics_steps * PHYSICS_STEP_COST_S)} of work (about "
+                         f"{1e6 * PHYSICS_STEP_COST_S:g} us a step), more than the limit of {MAX_PHYSICS_STEPS:,} "
+                         "(about an hour); raise plant.timestep_s or shorten simulation.duration_s")
+    return est
 
 
 def check_run_fits(scenario: Scenario, out_dir: Path | str) -> RunEstimate:
     """Raise :class:`ValueError` (one line with the estimate) if ``scenario`` would need more
-    memory than :func:`max_run_memory_bytes` or more disk than is free where ``out_dir`` goes."""
+    memory than :func:`max_run_memory_bytes`, more disk than is free where ``out_dir`` goes,
+    or more work than :func:`check_run_work` allows."""
     est = estimate_run(scenario)
     sim = scenario.simulation
     limit = max_run_memory_bytes()
@@ -173,7 +280,7 @@ def check_run_fits(scenario: Scenario, out_dir: Path | str) -> RunEstimate:
         raise ValueError(f"simulation.duration_s: {sim.duration_s:g} s at {sim.control_period_s:g} s per "
                          f"sample is {est.describe()}, more than the {_gb(free)} free where {out_dir} goes; "
                          f"{fix}, or keep fewer output.signals{', or set output.csv = false' if scenario.output.csv else ''}")
-    return est
+    return check_run_work(scenario, est)
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | str, *, formats: tuple[str, ...] = ("png",),
@@ -227,6 +334,10 @@ def write_run(directory: Path, scenario: Scenario, result: SimResult, *, wall_ti
     if result.meta.get("planner") is not None:          # a tracking law solved in Python (NMPC): its solves
         meta["planner"] = dict(result.meta["planner"])
         meta["warnings"] += planner_warnings(result)
+    from ..control.user import plugin_info
+    plugin = plugin_info(type(result.meta["controller"].velocity))
+    if plugin is not None:      # a user's loop: what readers need of it, so that they never import it
+        meta["plugin"] = plugin
     tmp = Path(directory)
     (tmp / "scenario.toml").write_text(resolved_toml(scenario))
     files = ["scenario.toml"]

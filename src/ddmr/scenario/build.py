@@ -102,6 +102,10 @@ def build(s: Scenario) -> RunSpec:
         kinematic=s.controller.tracking_class(**s.controller.tracking_section().model_dump()),
         velocity=_velocity_loop(s.controller)))
     _guard(f"controller.{s.controller.loop_class.name}", lambda: controller.consts(nominal))
+    if not s.controller.loop_class.builtin:     # a user's law: compiled and run on one sample, as the engine will
+        from ..control.user import check_law
+        _guard("controller.velocity_loop", lambda: check_law(controller, nominal,
+                                                             period_s=s.simulation.control_period_s))
     trajectory = _guard("trajectory", lambda: _trajectory(s.trajectory))
     dist = s.disturbances.runtime(s.simulation.seed)
     sim = s.simulation

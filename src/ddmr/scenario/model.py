@@ -166,16 +166,20 @@ def _csv_number(cell: str) -> float:
 
 
 def _read_waypoints(path: Path) -> list[tuple[float, float]]:
+    from .._files import FileReadError, read_limited
     try:
-        if path.is_file() and path.stat().st_size > _MAX_WAYPOINT_FILE_BYTES:
-            raise ValueError(f"waypoint file {path}: {path.stat().st_size:,} bytes is larger than the "
-                             f"limit ({_MAX_WAYPOINT_FILE_BYTES:,} bytes)")
-        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")
+        # a regular file only, read no further than the limit (a FIFO or /dev/zero is refused unread)
+        raw = read_limited(path, _MAX_WAYPOINT_FILE_BYTES, "a waypoint CSV file")
+        text = raw.decode("utf-8").removeprefix("\ufeff")
         lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    except (FileNotFoundError, IsADirectoryError):
-        raise ValueError(f"no such waypoint file: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read waypoint file {path}: {exc.__class__.__name__}") from None
+    except FileReadError as exc:
+        if exc.kind == "missing":
+            raise ValueError(f"no such waypoint file: {path}") from None
+        if exc.kind == "too-large":
+            raise ValueError(f"waypoint file {path}: {exc.reason.replace(' for a waypoint CSV file', '')}") from None
+        raise ValueError(f"waypoint file {path}: {exc.reason}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"waypoint file {path}: not UTF-8 text (byte {exc.start})") from None
     if not lines or [c.strip() for c in lines[0].split(",")] != ["x", "y"]:
         raise ValueError(f"{path}: the first line must be the header x,y")
     points = []
@@ -261,6 +265,29 @@ Motors = section_model(MotorParams, (
     "figures state the values used and which were not set."), "Motors")
 
 
+def _allow_code(info: ValidationInfo) -> bool:
+    """Whether this validation may import a user's loop (not where results are read)."""
+    return bool((info.context or {}).get("allow_code", True))
+
+
+def _plain_data(where: str, node, depth: int) -> None:
+    """``ValueError`` naming the key unless ``node`` is plain data: finite numbers, strings,
+    booleans, and tables and lists of them, nested at most 3 levels."""
+    if isinstance(node, bool) or (isinstance(node, str) and len(node) <= 1000):
+        return
+    if isinstance(node, (int, float)):
+        if isinstance(node, float) and not math.isfinite(node):
+            raise ValueError(f"{where}: expected a finite number, got {node!r}")
+        return
+    if isinstance(node, (dict, list)) and depth < 3:
+        items = node.items() if isinstance(node, dict) else enumerate(node)
+        for key, value in items:
+            _plain_data(f"{where}.{key}" if isinstance(node, dict) else f"{where}[{key}]", value, depth + 1)
+        return
+    shown = type(node).__name__ if not isinstance(node, str) else f"a string of {len(node):,} characters"
+    raise ValueError(f"{where}: expected a number, a string or a boolean (a loop's parameter), got {shown}")
+
+
 class _ControllerBase(Section):
     model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False, validate_default=True, strict=False)
 
@@ -285,15 +312,22 @@ class _ControllerBase(Section):
     @classmethod
     def _known_loop(cls, v, info: ValidationInfo):
         """A loop name, or a user's ``FILE.py:CLASS``, imported and made absolute (so that
-        the resolved scenario, a run's results and a sweep's workers find the file)."""
-        from ..control.user import absolute_spec, resolve_loop
+        the resolved scenario, a run's results and a sweep's workers find the file). Where
+        the context says ``allow_code = False`` (reading results), a user's file is never
+        imported: only the form of ``FILE.py:CLASS`` is checked."""
+        from ..control.user import absolute_spec, check_spec, resolve_loop
         base = Path((info.context or {}).get("base_dir", "."))
-        resolve_loop(v, base)
+        if ":" in v and not _allow_code(info):
+            check_spec(v)
+        else:
+            resolve_loop(v, base)
         return absolute_spec(v, base)
 
     @model_validator(mode="after")
     def _user_section(self, info: ValidationInfo):
         from ..control.user import resolve_loop
+        if ":" in self.velocity_loop and not _allow_code(info):
+            return self._user_section_as_data()
         loop = resolve_loop(self.velocity_loop, Path((info.context or {}).get("base_dir", ".")))
         extra = dict(self.__pydantic_extra__ or {})
         own = loop.name if not loop.builtin else None
@@ -310,6 +344,20 @@ class _ControllerBase(Section):
                 got = f" (got {err['input']!r})" if "input" in err and err["type"] != "missing" else ""
                 raise ValueError(f"controller.{own}{'.' + where if where else ''}: {err['msg']}{got}") from None
             self.__pydantic_extra__[own] = section
+        return self
+
+    def _user_section_as_data(self):
+        """A user's loop left unimported (reading results): its section, the one table that is
+        not ddmr's, checked as plain data (numbers, strings, booleans; tables and lists of them)."""
+        extra = dict(self.__pydantic_extra__ or {})
+        if len(extra) > 1:
+            raise ValueError(f"controller.{sorted(extra)[1]}: unknown key (only the section of the velocity loop "
+                             f"that runs, velocity_loop = {self.velocity_loop!r}, may be here)")
+        for own, section in extra.items():
+            if not isinstance(section, dict):
+                raise ValueError(f"controller.{own}: expected a table (the parameters of velocity_loop = "
+                                 f"{self.velocity_loop!r}), got {type(section).__name__}")
+            _plain_data(f"controller.{own}", section, 0)
         return self
 
     @property
@@ -575,12 +623,19 @@ class Scenario(Section):
     output: Output = Output()
 
     @model_validator(mode="after")
-    def _auto_duration(self):
+    def _auto_duration(self, info: ValidationInfo):
         """``simulation.duration_s = "auto"``: the trajectory's end plus ``AUTO_SETTLING_S``."""
         sim = self.simulation
         if sim.duration_s != "auto":
             return self
         end_time = getattr(self.trajectory, "end_time_s", None)
+        if end_time is None and "trajectory" not in self.model_fields_set \
+                and (info.context or {}).get("trajectory_dropped"):
+            # the user's [trajectory] has its own problems, already reported: the default
+            # duration stands in (so that the other checks still run), unreported
+            default = Simulation.model_fields["duration_s"].default
+            object.__setattr__(self, "simulation", sim.model_copy(update={"duration_s": default}))
+            return self
         if end_time is None:
             which = (f"trajectory.kind = {self.trajectory.kind!r}" if "trajectory" in self.model_fields_set
                      else f"without a valid [trajectory], the default ({self.trajectory.kind!r})")
