@@ -70,10 +70,10 @@ def test_a_broken_waypoint_table_is_named_first():
     doc["trajectory"] = {"kind": "waypoints", "file": "no-such.csv"}
     with pytest.raises(ScenarioError) as info:
         validate_data(doc, source="s.toml")
-    # the defaults then stand in for the broken table (so that other problems show), and the
-    # default trajectory never ends: the second line says so
-    assert [p.split(": ")[1] for p in info.value.problems] == ["trajectory.file", "simulation.duration_s"]
-    assert "without a valid [trajectory]" in info.value.problems[1]
+    # the defaults then stand in for the broken table (so that other problems show), but that
+    # the default trajectory never ends is no problem of the user's: no line about "auto" (issue 21)
+    assert [p.split(": ")[1] for p in info.value.problems] == ["trajectory.file"]
+    assert not any("auto" in p for p in info.value.problems)
 
 
 def test_auto_is_checked_once_resolved():

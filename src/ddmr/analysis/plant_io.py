@@ -37,22 +37,32 @@ def _shown(text: str, limit: int = 40) -> str:
     return r if len(r) <= limit else r[: limit - 4] + "...'"
 
 
+#: The first bytes of files that are often mistaken for CSV text, and what they are.
+_NOT_TEXT = ((b"PAR1", "a Parquet file"), (b"PK\x03\x04", "a ZIP archive (an .xlsx or .npz file?)"),
+             (b"\x1f\x8b", "a gzip-compressed file"), (b"\x93NUMPY", "a NumPy .npy file"),
+             (b"\x89HDF\r\n\x1a\n", "an HDF5 file"), (b"SQLite format 3\x00", "an SQLite database"),
+             (b"\xd0\xcf\x11\xe0", "an old Excel (.xls) file"))
+
+
 def _read_text(path: Path) -> str:
+    from .._files import FileReadError, read_limited
     try:
-        if path.is_dir():
-            raise InputError(f"--inputs {path}: is a directory, not a CSV file")
-        size = path.stat().st_size
-        if size > MAX_INPUT_BYTES:
-            raise InputError(f"--inputs {path}: {size:,} bytes, more than the limit of {MAX_INPUT_BYTES:,} "
-                             "bytes (some 3 million rows); split the file")
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_INPUT_BYTES + 1)
-    except FileNotFoundError:
-        raise InputError(f"--inputs: no such file: {path}") from None
-    except OSError as exc:
-        raise InputError(f"--inputs {path}: cannot read it: {exc.strerror or exc.__class__.__name__}") from None
-    if len(raw) > MAX_INPUT_BYTES:           # a pipe, or a file that grew
-        raise InputError(f"--inputs {path}: more than the limit of {MAX_INPUT_BYTES:,} bytes; split the file")
+        # a regular file only, read no further than the limit (a FIFO or /dev/zero is refused unread)
+        raw = read_limited(path, MAX_INPUT_BYTES, "a CSV file")
+    except FileReadError as exc:
+        if exc.kind == "missing":
+            raise InputError(f"--inputs: no such file: {path}") from None
+        if exc.kind == "too-large" and exc.size is not None:
+            raise InputError(f"--inputs {path}: {exc.size:,} bytes, more than the limit of {MAX_INPUT_BYTES:,} "
+                             "bytes (some 3 million rows); split the file") from None
+        if exc.kind == "too-large":           # a file that grew while read
+            raise InputError(f"--inputs {path}: more than the limit of {MAX_INPUT_BYTES:,} bytes; "
+                             "split the file") from None
+        raise InputError(f"--inputs {path}: {exc.reason}") from None
+    for magic, what in _NOT_TEXT:
+        if raw.startswith(magic):
+            raise InputError(f"--inputs {path}: looks like {what}, not CSV text; give the inputs as "
+                             "comma-separated text (a header t,u_R,u_L or t,tau_R,tau_L, then numbers)")
     try:
         return raw.decode("utf-8").removeprefix("\ufeff")
     except UnicodeDecodeError as exc:

@@ -34,14 +34,18 @@ than that many rows of its columns can take (26 bytes a number).
 from __future__ import annotations
 
 import dataclasses
+import errno
+import io
 import json
 import math
+import os
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
+from .._files import FileReadError, open_regular, read_limited
 from ..scenario.load import MAX_INPUT_BYTES, MAX_NESTING, nesting_depth, read_toml
 from ..sim.engine import MAX_SAMPLES
 
@@ -152,20 +156,18 @@ def _is_number(value) -> bool:
 
 
 def _read_text(path: Path, what: str) -> str:
-    """The UTF-8 text of ``path`` (a leading BOM dropped), at most :data:`MAX_DOCUMENT_BYTES`."""
+    """The UTF-8 text of ``path`` (a leading BOM dropped), at most :data:`MAX_DOCUMENT_BYTES`;
+    a regular file only (a FIFO, a device or a directory is refused unread)."""
     try:
-        if path.is_dir():
-            raise ResultsError(f"{path}: is a directory, not {what}")
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_DOCUMENT_BYTES + 1)
-    except FileNotFoundError:
-        raise ResultsError(f"{path.parent}: not a results directory (no {path.name}); "
-                           "give a directory written by `ddmr run` or `ddmr reproduce`") from None
-    except OSError as exc:
-        raise ResultsError(f"{path}: cannot read it ({exc.strerror or exc.__class__.__name__})") from None
-    if len(raw) > MAX_DOCUMENT_BYTES:
-        raise ResultsError(f"{path}: larger than {MAX_DOCUMENT_BYTES:,} bytes, the limit for {what}; "
-                           "not a file ddmr wrote")
+        raw = read_limited(path, MAX_DOCUMENT_BYTES, what)
+    except FileReadError as exc:
+        if exc.kind == "missing":
+            raise ResultsError(f"{path.parent}: not a results directory (no {path.name}); "
+                               "give a directory written by `ddmr run` or `ddmr reproduce`") from None
+        if exc.kind == "too-large":
+            raise ResultsError(f"{path}: larger than {MAX_DOCUMENT_BYTES:,} bytes, the limit for {what}; "
+                               "not a file ddmr wrote") from None
+        raise ResultsError(_file_problem(exc)) from None
     try:
         return raw.decode("utf-8").removeprefix("\ufeff")
     except UnicodeDecodeError as exc:
@@ -192,7 +194,9 @@ def _read_json(path: Path) -> dict:
 # ---------------------------------------------------------------- the documents
 
 def _read_scenario(path: Path) -> dict:
-    """``scenario.toml``, validated as a scenario file and returned fully resolved."""
+    """``scenario.toml``, validated as a scenario file and returned fully resolved, as data
+    only: a user's ``velocity_loop = "FILE.py:CLASS"`` is never imported (its section is
+    checked as plain data; what the report needs of it is in ``metadata.json``'s ``plugin``)."""
     from ..scenario import ScenarioError, validate_data
     if not path.exists():
         raise ResultsError(f"{path.parent}: not a results directory (no {path.name}); "
@@ -202,7 +206,7 @@ def _read_scenario(path: Path) -> dict:
     except ScenarioError as exc:
         raise ResultsError(exc.problems[0]) from None
     try:
-        scenario = validate_data(data, source=str(path), base_dir=path.parent)
+        scenario = validate_data(data, source=str(path), base_dir=path.parent, allow_code=False)
     except ScenarioError as exc:
         more = len(exc.problems) - 1
         raise ResultsError(exc.problems[0] + (f" (and {more} more problem{'s' * (more > 1)}: "
@@ -284,10 +288,27 @@ def _check_study(path: Path, doc: dict) -> None:
 
 # ---------------------------------------------------------------- the time series
 
+def _file_problem(exc: FileReadError) -> str:
+    """One line for a file of a results directory that cannot be read (not a missing one)."""
+    reason = exc.reason.removeprefix("cannot read it: ")
+    return f"{exc.path}: {reason}" if exc.kind == "not-regular" else f"{exc.path}: cannot read it ({reason})"
+
+
+def _open(path: Path) -> BinaryIO:
+    """``path`` opened (binary), if it is a regular file: else ``ResultsError``, or
+    ``FileNotFoundError`` where there is none (for the caller to say what it means)."""
+    try:
+        return open_regular(path, "a time series")
+    except FileReadError as exc:
+        if exc.kind == "missing":
+            raise FileNotFoundError(errno.ENOENT, "no such file", str(path)) from None
+        raise ResultsError(_file_problem(exc)) from None
+
+
 def _count_rows(path: Path) -> int:
     """Data rows of a CSV (lines after the header), without holding it in memory."""
     lines, last = 0, b"\n"
-    with open(path, "rb") as fh:
+    with _open(path) as fh:
         while chunk := fh.read(1 << 20):
             lines += chunk.count(b"\n")
             last = chunk[-1:]
@@ -306,8 +327,9 @@ def _csv_header(path: Path, fh) -> list[str]:
 
 def _read_csv(path: Path, max_rows: int) -> dict[str, np.ndarray]:
     try:
-        size = path.stat().st_size
-        with open(path, encoding="utf-8", newline="") as fh:
+        binary = _open(path)
+        size = os.fstat(binary.fileno()).st_size
+        with io.TextIOWrapper(binary, encoding="utf-8", newline="") as fh:
             header = _csv_header(path, fh)
             limit = fh.tell() + max_rows * (_BYTES_PER_NUMBER * len(header) + 1)
             if size > limit:
@@ -336,7 +358,7 @@ def _read_csv(path: Path, max_rows: int) -> dict[str, np.ndarray]:
 
 def _raise_bad_line(path: Path, header: list[str]):
     """Find the first line that is not ``len(header)`` numbers (the slow way, only on failure)."""
-    with open(path, encoding="utf-8", newline="") as fh:
+    with io.TextIOWrapper(_open(path), encoding="utf-8", newline="") as fh:
         fh.readline(1 << 16)
         for n, line in enumerate(fh, 2):
             cells = line.rstrip("\r\n").split(",")
@@ -367,8 +389,9 @@ def _named(path: Path, header: list[str], values: np.ndarray) -> dict[str, np.nd
 def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     """The drawn columns of ``timeseries.parquet``."""
     import pyarrow.parquet as pq
+    fh = _open(path)               # a regular file only (pyarrow would read a FIFO or a device)
     try:
-        pf = pq.ParquetFile(path)
+        pf = pq.ParquetFile(fh)
         names = pf.schema_arrow.names
         if pf.metadata.num_rows > MAX_SAMPLES + 1:
             raise ResultsError(f"{path}: {pf.metadata.num_rows:,} rows, more than {MAX_SAMPLES + 1:,} "
@@ -379,6 +402,8 @@ def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     except Exception as exc:     # a truncated or foreign file
         raise ResultsError(f"{path}: cannot read it ({exc.__class__.__name__}); if timeseries.csv is "
                            "intact, remove the parquet file to read the CSV instead") from None
+    finally:
+        fh.close()
     out = {}
     for name in table.column_names:
         try:
@@ -490,8 +515,7 @@ def load_run(directory: Path | str, label: str | None = None) -> RunData:
     for names in (("scenario.toml",), ("timeseries.csv", "timeseries.parquet"), ("metrics.json",),
                   ("metadata.json",)):
         if not any((directory / n).exists() for n in names):
-            raise ResultsError(f"{directory}: not a run directory (no {names[0]}); give a directory "
-                               "written by `ddmr run` or `ddmr reproduce`")
+            raise ResultsError(_not_a_run(directory, names[0]))
     scenario = _read_scenario(directory / "scenario.toml")
     meta = _read_json(directory / "metadata.json")
     _check_meta(directory / "metadata.json", meta)
@@ -507,6 +531,25 @@ def load_run(directory: Path | str, label: str | None = None) -> RunData:
     if n == 0:
         raise ResultsError(f"{directory}: diverged at its first sample (t = 0): nothing to draw")
     return _run_data(directory, scenario, metrics, meta, signals, n, label)
+
+
+def _not_a_run(directory: Path, missing: str) -> str:
+    """Why ``directory`` is no run directory: what ddmr wrote there instead (its manifest's
+    kind), and what to report instead, or which file is missing."""
+    from .outputs import read_manifest
+    manifest = read_manifest(directory)
+    kind = manifest["kind"] if manifest is not None else None
+    runs = sorted(p.parent for p in directory.glob("*/metadata.json") if (p.parent / "scenario.toml").exists())
+    inside = (f"; or report the run directories inside it: ddmr report {' '.join(str(r) for r in runs[:3])}"
+              f"{' ...' if len(runs) > 3 else ''}") if runs else ""
+    if kind == "compare" or (kind is None and (directory / "ranking.json").exists()):
+        return (f"{directory}: a `ddmr compare` directory, not a run directory: its own report is "
+                f"{directory / 'report.html'} (open it in a browser){inside}")
+    if kind in ("sweep", "tune", "analyze"):
+        own = {"sweep": "summary.json and figures/", "tune": "report.html", "analyze": "bode.png and poles.png"}[kind]
+        return (f"{directory}: a `ddmr {kind}` directory, not a run directory: see its own {own}{inside}")
+    return (f"{directory}: not a run directory (no {missing}); give a directory written by `ddmr run` or "
+            f"`ddmr reproduce`{inside}")
 
 
 def _run_data(directory: Path, scenario: dict, metrics: dict, meta: dict, signals, n: int,

@@ -219,6 +219,50 @@ def describe_error(err: dict) -> str:
         if err["type"] == "extra_forbidden" else text
 
 
+#: Keys whose values the batch engine (every sweep) cannot run, and what it can instead.
+_SINGLE_RUN_KEYS = {("controller", "tracking"): "draw only tracking laws a sweep runs (e.g. kbbc)",
+                    ("plant", "model"): 'a sweep runs plant.model = "reduced" only'}
+
+
+def _single_run_value(target: tuple, value) -> bool:
+    """Whether ``value`` at ``target`` (plant.model, controller.tracking) is one only the
+    single-run engine runs (a registered law's name only: a user's FILE.py is not imported here)."""
+    if not isinstance(value, str):
+        return False
+    if target == ("plant", "model"):
+        return value == "mujoco"
+    from ..control.protocol import TRACKING_REGISTRY
+    law = TRACKING_REGISTRY.get(value) if ":" not in value else None
+    return bool(getattr(law, "single_run_only", False))
+
+
+def _single_run_only(sweep: Sweep) -> list[str]:
+    """One line for each drawn value the batch engine cannot run (NMPC, a MuJoCo plant): the
+    key and the value (``controller.tracking`` drawn, or a table that holds it, ``controller``)."""
+    problems = []
+    for key, d in sweep.parameters.items():
+        values = [d.value] if isinstance(d, Fixed) else list(d.values) if isinstance(d, (Choice, Grid)) else []
+        try:
+            parts = tuple(parse_key(key))
+        except KeyPathError:
+            continue
+        for target, instead in _SINGLE_RUN_KEYS.items():
+            if len(parts) > len(target) or target[:len(parts)] != parts:
+                continue
+            for value in values:
+                inner = value
+                for part in target[len(parts):]:      # a drawn table: its entry
+                    inner = inner.get(part) if isinstance(inner, dict) else None
+                if _single_run_value(target, inner):
+                    name = format_key(list(target))
+                    where = f' ({name} = "{inner}")' if len(parts) < len(target) else ""
+                    shown = repr(values) if len(repr(values)) <= 60 else repr(values)[:57] + "..."
+                    problems.append(f'parameters."{key}"{where}: {inner!r} runs only in the single-run engine '
+                                    f"(ddmr run), not in a sweep: {instead} (got {shown})")
+                    break
+    return problems
+
+
 def parse_sweep(data: Any, *, source: str, sweep_dir: Path | str | None = None) -> Sweep:
     """Validate a parsed sweep document; ``ScenarioError`` has one ``SOURCE: ...`` line per
     problem. With ``sweep_dir`` (the sweep file's folder), a user's ``FILE.py:CLASS`` in
@@ -230,6 +274,9 @@ def parse_sweep(data: Any, *, source: str, sweep_dir: Path | str | None = None) 
     except ValidationError as exc:
         lines = [line for e in exc.errors() for line in describe_error(e).splitlines()]
         raise ScenarioError([f"{source}: {line}" for line in dict.fromkeys(lines)]) from None
+    batch = _single_run_only(sweep)
+    if batch:
+        raise ScenarioError([f"{source}: {line}" for line in batch])
     if sweep_dir is not None:       # a user's FILE.py:CLASS is relative to the base scenario
         from ..control.user import absolute_spec
         base_dir = Path(sweep_dir) / Path(sweep.scenario).parent
