@@ -161,7 +161,10 @@ def _cmd_validate(args) -> int:
             for problem in exc.problems:
                 print(f"ddmr: error: {problem}", file=sys.stderr)
         else:
-            print(f"{name}: ok")
+            loop = scenario.controller.velocity_loop
+            # a user's loop is code: validate imported it and ran its law on one sample, and says so
+            print(f"{name}: ok" + (f" (user code: {loop}, imported; its law compiled and run on one sample)"
+                                   if ":" in loop else ""))
             # what the reference asks beyond the motors: a warning, not an error (exit status unchanged)
             for warning in reference_warnings(scenario):
                 print(f"ddmr: warning: {name}: {warning}", file=sys.stderr)
@@ -194,12 +197,14 @@ def _cmd_run(args) -> int:
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
     formats = _formats(args.format)
-    out = Path(args.out) if args.out else _default_run_dir(scenario.name, Path(args.file), args.force)
+    out = Path(args.out) if args.out is not None else _default_run_dir(scenario.name, Path(args.file), args.force)
     try:
         estimate = check_run_fits(scenario, out)
     except ValueError as exc:
         raise UserError(f"{args.file}: {exc}") from None
-    with _stage_progress(estimate.samples >= _PROGRESS_FROM_SAMPLES) as progress:
+    # on a terminal, the bar from the start: a first run compiles the kernels (about 40 s)
+    # before the first sample, and a long one reports every 100,000 samples
+    with _stage_progress(True, first=("simulating (samples)", estimate.samples)) as progress:
         _, metrics, meta, target = run_scenario(scenario, out, formats=formats, force=args.force,
                                                 progress=progress)
     print(summary_table(metrics, meta))
@@ -212,26 +217,28 @@ def _cmd_run(args) -> int:
     return 0
 
 
-_PROGRESS_FROM_SAMPLES = 300_000     # a run this long takes a few seconds to simulate and write
-
-
 @contextlib.contextmanager
-def _stage_progress(show: bool):
-    """A rich progress bar on stderr (when it is a terminal) for ``progress(stage, done, total)``."""
+def _stage_progress(show: bool, first: tuple[str, int] | None = None):
+    """A rich progress bar on stderr (when it is a terminal) for ``progress(stage, done, total)``;
+    ``first``: the stage (name, total) shown at once, before its first report (with the time
+    elapsed, so that a compile or a slow first segment is seen to be under way)."""
     from rich.console import Console
-    console = Console(stderr=True)
-    if not (show and console.is_terminal):
+    console = sys.stderr is not None and Console(stderr=True)
+    if not (show and console and console.is_terminal):
         yield None
         return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  TimeRemainingColumn(), console=console, transient=True) as bar:
+                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=True) as bar:
         tasks = {}
 
         def progress(stage, done, total):
             if stage not in tasks:
                 tasks[stage] = bar.add_task(stage, total=total)
             bar.update(tasks[stage], completed=done)
+        if first is not None:
+            progress(first[0], 0, first[1])
+            bar.refresh()
         yield progress
 
 
@@ -260,6 +267,10 @@ def _cmd_sweep(args) -> int:
     from .sweep.check import load_checked
     if args.chunk_size is not None and args.chunk_size < 1:
         raise UserError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    if args.scheduler is not None and args.engine != "dask":
+        raise UserError(f"--scheduler: only with --engine dask (the local engine runs on this machine's "
+                        f"cores) (got {args.scheduler!r})")
+    scheduler = None
     if args.engine == "dask":
         if not args.scheduler:
             raise UserError("--engine dask needs --scheduler ADDRESS (e.g. tcp://10.0.0.5:8786)")
@@ -267,6 +278,11 @@ def _cmd_sweep(args) -> int:
             import dask.distributed  # noqa: F401
         except ImportError:
             raise UserError("--engine dask needs Dask: pip install 'ddmr[dask]'") from None
+        from .sweep.scheduler import SchedulerError, check_scheduler
+        try:        # connected (with a timeout) and known to be a scheduler before anything is made
+            scheduler = check_scheduler(args.scheduler)
+        except SchedulerError as exc:
+            raise UserError(str(exc)) from None
     if args.resume and args.out:
         raise UserError("give SWEEP.toml --out DIR (a new sweep) or --resume DIR (an interrupted one), not both")
     if not args.resume and (args.file is None or args.out is None):
@@ -303,10 +319,11 @@ def _cmd_sweep(args) -> int:
                 done[0] += n
                 bar.update(task, advance=n, rate=f"{done[0] / (time.perf_counter() - start):.0f}")
             try:
-                computed = sweep_report.compute(state, progress=tick,
-                                                scheduler=args.scheduler if args.engine == "dask" else None)
+                computed = sweep_report.compute(state, progress=tick, scheduler=scheduler)
             except ScenarioError as exc:   # cannot happen for a checked sweep; one line each if it does
                 raise UserError("\n".join(exc.problems)) from None
+            except sweep_report.SweepError as exc:     # the Dask cluster lost or failing midway
+                raise UserError(str(exc)) from None
         try:
             summary = sweep_report.assemble(state)
         except sweep_report.SweepError as exc:
@@ -326,13 +343,17 @@ def _cmd_analyze(args) -> int:
         spec = build(load_scenario(args.file, args.set))
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
-    try:
-        result = stability.analyze(spec, speed_m_s=args.speed, search_period=not args.no_period_search)
-    except stability.AnalysisError as exc:
-        raise UserError(f"{args.file}: {exc}") from None
-    if args.figures:
-        from .analysis.outputs import output_directory
-        with output_directory(args.figures, kind="analyze", force=True, option="--figures") as target:
+    target = None
+    with contextlib.ExitStack() as stack:
+        if args.figures is not None:                  # claimed (and checked) before the analysis
+            from .analysis.outputs import output_directory
+            target = stack.enter_context(output_directory(args.figures, kind="analyze", force=args.force,
+                                                          option="--figures"))
+        try:
+            result = stability.analyze(spec, speed_m_s=args.speed, search_period=not args.no_period_search)
+        except stability.AnalysisError as exc:
+            raise UserError(f"{args.file}: {exc}") from None
+        if target is not None:
             stability.bode_figure(spec, result, target.tmp / "bode.png")
             stability.poles_figure(result, target.tmp / "poles.png")
     if args.json:
@@ -340,6 +361,9 @@ def _cmd_analyze(args) -> int:
     else:
         for line in stability.summary_lines(result):
             print(line)
+    if target is not None:
+        from .analysis.outputs import said
+        print(f"{said(target)}/ (bode.png, poles.png)", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
@@ -347,48 +371,69 @@ def _cmd_tune(args) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from .analysis import tune
+    from .analysis.outputs import hold, output_directory, remove_owned, said
     from .scenario import ScenarioError
+    fd, target, shown = None, None, args.resume or args.out
     try:
+        if args.trials is not None and args.trials < 1:
+            raise tune.TuneError(f"--trials: must be >= 1, got {args.trials}")
         if args.resume:
-            if args.file or args.out or args.loop or args.robust:
+            if args.file or args.out or args.loop or args.robust or args.force:
                 raise tune.TuneError("--resume DIR continues a study as it began: give no SCENARIO, --out, "
-                                     "--loop or --robust with it")
+                                     "--loop, --robust or --force with it")
             directory = Path(args.resume)
-            settings = tune.load_settings(directory)
-            trials = args.trials if args.trials is not None else settings.get("trials", 100)
+            settings = tune.load_settings(directory, shown)
+            fd = hold(directory, "--resume", shown)
+            settings = tune.load_settings(directory, shown)      # again, now that no other command writes it
+            robust = tune.robustness_set(settings)
+            tune.check_dependencies(settings, robust, shown)
+            trials = max(args.trials or settings["trials"], settings["trials"])
+            if trials != settings["trials"]:
+                from .analysis.outputs import atomic_file
+                settings["trials"] = trials
+                atomic_file(directory / tune.SETTINGS, lambda p: p.write_text(json.dumps(settings, indent=2) + "\n"),
+                            root=directory)
         else:
             missing = [o for o, v in (("SCENARIO", args.file), ("--loop", args.loop), ("--robust", args.robust),
                                       ("--out", args.out)) if not v]
             if missing:
                 raise tune.TuneError(f"needs {', '.join(missing)} (or --resume DIR)")
-            directory = Path(args.out)
-            if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
-                raise tune.TuneError(f"--out {args.out}: exists and is not an empty directory; choose a new one, "
-                                     "or continue a study there with --resume")
-            settings = tune.new_settings(
-                args.file, args.set, args.loop, args.robust, objectives=args.objectives.split(","),
-                sampler=args.sampler, seed=args.seed, ranges=tune.parse_ranges(args.range),
-                params=[p.strip() for p in args.params.split(",")] if args.params else None,
-                penalty_saturation_m=args.penalty_saturation, penalty_chatter_m=args.penalty_chatter,
-                held_out_runs=args.held_out)
             trials = 100 if args.trials is None else args.trials
-        if trials < 1:
-            raise tune.TuneError(f"--trials: must be >= 1, got {trials}")
-        settings["trials"] = max(trials, settings.get("trials", 0))
-        robust = tune.robustness_set(settings)               # every draw checked before DIR is made
-        directory.mkdir(parents=True, exist_ok=True)
-        (directory / tune.SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
+            with output_directory(args.out, kind="tune", force=args.force) as target:
+                settings = tune.new_settings(
+                    args.file, args.set, args.loop, args.robust, objectives=args.objectives.split(","),
+                    sampler=args.sampler, seed=args.seed, ranges=tune.parse_ranges(args.range),
+                    params=[p.strip() for p in args.params.split(",")] if args.params else None,
+                    penalty_saturation_m=args.penalty_saturation, penalty_chatter_m=args.penalty_chatter,
+                    held_out_runs=args.held_out)
+                settings["trials"] = trials
+                robust = tune.robustness_set(settings)               # every draw checked before DIR is made
+                settings.update(tune.dependencies(settings, robust))
+                fd = hold(target.tmp)
+                (target.tmp / tune.SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
+            directory = target.path
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                       transient=True, disable=not sys.stderr.isatty()) as bar:
             task = bar.add_task("tuning", total=trials)
 
             def tick(done, total, best):
                 bar.update(task, completed=done, description=f"tuning (best J {best:.4g} m)")
-            doc = tune.run_study(settings, directory, trials=trials, progress=tick, robust=robust)
+            try:
+                doc = tune.run_study(settings, directory, trials=trials, progress=tick, robust=robust)
+            except KeyboardInterrupt:
+                print(f"ddmr: the study so far is kept: continue it with ddmr tune --resume {shown}", file=sys.stderr)
+                raise
+            except BaseException:
+                if target is not None:          # a new study that failed: nothing of it is kept
+                    remove_owned(directory)
+                raise
     except ScenarioError as exc:
         raise UserError("\n".join(exc.problems)) from None
     except tune.TuneError as exc:
         raise UserError(str(exc)) from None
+    finally:
+        if fd is not None:
+            os.close(fd)
     h = doc["held_out"]
     print(f"controller.{doc['loop']}: " + ", ".join(f"{k} {doc['start'][k]:.4g} -> {v:.4g}" for k, v in doc["best"].items()))
     print(f"objective {doc['best_values'][0]:.4g} m (trial {doc['best_trial']}; {doc['trials_complete']} complete, "
@@ -396,7 +441,8 @@ def _cmd_tune(args) -> int:
     print(f"held out ({h['runs']} fresh draws): p95 max error after the window start {h['start']['p95_error_m']:.4g} m "
           f"-> {h['tuned']['p95_error_m']:.4g} m; saturated {h['start']['mean_saturated']:.3g} -> "
           f"{h['tuned']['mean_saturated']:.3g}")
-    print(f"wrote {directory}/ (tuned.toml, tuning.json, report.html, study.db)")
+    wrote = said(target) if target is not None else f"wrote {shown}"
+    print(f"{wrote}/ (tuned.toml, tuning.json, report.html, study.db)")
     return 0
 
 
@@ -622,7 +668,14 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check scenario files and report every problem in each")
     v.add_argument("files", nargs="+", metavar="FILE")
     v.set_defaults(func=_cmd_validate)
-    u = sub.add_parser("run", help="run one scenario into a results directory")
+    u = sub.add_parser("run", help="run one scenario into a results directory",
+                       description="Simulate FILE and write its results directory (scenario.toml, the time "
+                                   "series, metrics.json, figures/, metadata.json); exit 1 if the run diverged. "
+                                   "Limits, checked before any work, with the estimate in the message: 10 M "
+                                   "samples; memory at most half the machine's (at most 8 GiB); the time series "
+                                   "within the free disk; about an hour of work: 8e9 integrator steps sampled, "
+                                   "1.5e9 continuous (samples x substeps), 3e6 NMPC solve steps (solves x "
+                                   "horizon_steps), 2e8 MuJoCo steps (duration_s / plant.timestep_s).")
     u.add_argument("file", metavar="FILE")
     u.add_argument("--out", metavar="DIR", help="results directory, new or empty (default ./ddmr-runs/NAME, "
                                                 "or NAME-2, -3 ... if that exists)")
@@ -675,7 +728,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the straight line's speed [m/s] (default: the reference's largest)")
     az.add_argument("--no-period-search", action="store_true", help="skip the search of the largest stable period")
     az.add_argument("--json", action="store_true", help="print the analysis as JSON")
-    az.add_argument("--figures", metavar="DIR", help="write bode.png and poles.png into DIR (new or ddmr's)")
+    az.add_argument("--figures", metavar="DIR", help="write bode.png and poles.png into DIR (new or empty)")
+    _add_force_option(az, "an earlier --figures DIR (only if it holds nothing but ddmr's files)")
     az.set_defaults(func=_cmd_analyze)
     tu = sub.add_parser("tune", help="a velocity loop's gains chosen by optimisation over a robustness set",
                         description="Optuna over the loop's gains, each candidate scored on the draws of a sweep "
@@ -689,6 +743,7 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--trials", type=int, metavar="N", help="trials in all (default 100; with --resume: "
                                                             "the study's own number, or more)")
     tu.add_argument("--out", metavar="DIR", help="the study's directory, new or empty")
+    _add_force_option(tu, "an earlier study in DIR (only if it holds nothing but ddmr's files)")
     tu.add_argument("--resume", metavar="DIR", help="continue the study in DIR (its files checked unchanged)")
     tu.add_argument("--sampler", default="tpe", choices=("tpe", "cmaes"), help="Optuna's sampler (default tpe)")
     tu.add_argument("--objectives", default="error", metavar="error|error,energy",
@@ -718,16 +773,28 @@ def main(argv: list[str] | None = None) -> int:
     A user error (:class:`UserError`, or an output that may not be written) prints one
     ``ddmr: error:`` line per problem and returns 2; Ctrl-C returns 130, a closed pipe on
     stdout (``ddmr ... | head``) 141, as a shell reports SIGPIPE; an I/O error names its
-    file. ``DDMR_DEBUG=1`` shows the traceback of an unexpected error instead.
+    file. ``DDMR_DEBUG=1`` shows the traceback of an unexpected error instead. A standard
+    stream the shell closed (``ddmr validate X >&-``, ``2>&-``) is taken as the null device
+    (:func:`_open_closed_streams`): the command runs as with ``>/dev/null`` and returns its
+    own status.
     """
+    _open_closed_streams()
     sys.unraisablehook = _interrupt_again
     import ddmr
     ddmr.ANNOUNCE_COMPILES = True
+    ddmr.ANNOUNCE_USER_CODE = True          # "ddmr: loading user code FILE" (ddmr.control.user)
     try:
         from .analysis.outputs import OutputError
         try:
             args = build_parser().parse_args(argv)
-            status = args.func(args)
+            for option in ("out", "figures", "resume", "inputs"):
+                if getattr(args, option, None) == "":
+                    raise UserError(f"--{option}: an empty path; give a file or directory name")
+            try:
+                status = args.func(args)
+            except SystemExit as exc:           # only user code calls it (a plug-in's law, a worker's)
+                raise UserError(f"user code called sys.exit({exc.code!r}) while ddmr ran; nothing was "
+                                "written") from None
         except OutputError as exc:
             raise UserError(str(exc)) from None
         sys.stdout.flush()                      # a closed pipe shows here, not at exit
@@ -761,6 +828,28 @@ def main(argv: list[str] | None = None) -> int:
             print("ddmr: interrupted", file=sys.stderr)
             return 130
         raise
+
+
+def _open_closed_streams() -> None:
+    """Each of ``sys.stdin``, ``sys.stdout``, ``sys.stderr`` that Python left ``None`` (the
+    shell closed its descriptor: ``>&-``) becomes the null device, opened on that very
+    descriptor, so that no file the command opens later takes descriptor 1 or 2 (where
+    output meant for the terminal would land in it)."""
+    for fd, name in ((0, "stdin"), (1, "stdout"), (2, "stderr")):
+        if getattr(sys, name) is not None:
+            continue
+        mode = "r" if fd == 0 else "w"
+        try:
+            os.fstat(fd)            # open, but not to Python: leave it, write nowhere
+            setattr(sys, name, open(os.devnull, mode, encoding="utf-8"))
+            continue
+        except OSError:
+            pass
+        null = os.open(os.devnull, os.O_RDONLY if fd == 0 else os.O_WRONLY)
+        if null != fd:
+            os.dup2(null, fd)
+            os.close(null)
+        setattr(sys, name, open(fd, mode, encoding="utf-8", errors="backslashreplace", closefd=False))
 
 
 def _interrupt_again(unraisable, _default=sys.unraisablehook) -> None:

@@ -310,6 +310,12 @@ def plan(scenario_path, controllers: str, *, overrides=(), sweep_path=None, rank
         raise CompareError(f"{path}: simulation.duration_s: one run is {est.describe()}, more than the limit of "
                            f"{max_run_memory_bytes() / 1e9:.2g} GB of memory (half this machine's, at most "
                            "8.6 GB); shorten simulation.duration_s or lengthen simulation.control_period_s")
+    from .run import check_run_work       # the work of each single run, as `ddmr run` bounds it
+    for c in combos:
+        try:
+            check_run_work(c.scenario)
+        except ValueError as exc:
+            raise CompareError(f"{path}: {combination_id(c.track, c.loop)}: {exc}") from None
     out = Plan(path, overrides, combos, rank_by, base)
     if sweep_path is not None:
         out.sweep = _plan_sweep(Path(sweep_path), path, combos)

@@ -167,17 +167,29 @@ def linearise(spec, *, speed_m_s: float, period_s: float | None = None, plant=No
     substeps = max(1, int(math.ceil(T / h0 - 1e-9)))
     eng = _Engine(spec, plant, T, speed_m_s, substeps)
     x = eng.z0.copy()
-    idx = _active(eng, x)
+    with np.errstate(invalid="ignore", over="ignore"):      # beyond the robot's reach: Newton says so
+        idx = _active(eng, x)
+    converged = False
     for _ in range(30):                       # Newton on the fixed point of the map
         f = eng.step(x)
         r = f[idx] - x[idx]
         if np.abs(r).max() <= 1e-13 * max(1.0, float(np.abs(x[idx]).max())):
+            converged = True
             break
-        J = _jacobian(eng.step, x, idx)
+        with np.errstate(invalid="ignore", over="ignore"):
+            J = _jacobian(eng.step, x, idx)
+        if not np.all(np.isfinite(J)):
+            break
         delta, *_ = np.linalg.lstsq(J - np.eye(len(idx)), -r, rcond=None)
         x[idx] += delta
         if not np.all(np.isfinite(x)):
-            raise AnalysisError(f"no equilibrium of the loop at v = {speed_m_s:g} m/s (Newton diverged)")
+            break
+    if not converged and np.all(np.isfinite(x)):     # 30 iterations short of 1e-13: near enough?
+        with np.errstate(invalid="ignore", over="ignore"):
+            r = np.abs(eng.step(x)[idx] - x[idx]).max()
+        converged = bool(r <= 1e-8 * max(1.0, float(np.abs(x[idx]).max())))
+    if not converged:
+        raise AnalysisError(_no_equilibrium(eng, plant, speed_m_s, x))
     eng.step(x)
     u = eng.command()
     saturated = bool(np.any(np.abs(u) >= plant.input_limit * (1 - 1e-9)))
@@ -185,6 +197,11 @@ def linearise(spec, *, speed_m_s: float, period_s: float | None = None, plant=No
     coarse = _jacobian(eng.step, x, idx, rel=1e-4)
     if np.abs(J - coarse).max() > 1e-3 * max(1.0, float(np.abs(J).max())):
         loop = spec.controller.velocity.name
+        limited = _limited_near(eng, plant, x, idx, _labels(spec, eng.delay), rel=1e-4)
+        if limited is not None and _smooth_unlimited(spec, plant, T, speed_m_s, substeps, x, idx):
+            raise AnalysisError(f"controller.{loop}: at v = {speed_m_s:g} m/s {limited}, so the loop has no "
+                                "linearisation there (saturation, not the law itself); analyse a lower --speed, "
+                                "or lower the gains that drive the input to its limit")
         hint = {"smc": ": give it a boundary layer (controller.smc.boundary_layer_v, boundary_layer_w)",
                 "sta": " (super-twisting's √|σ| sgn σ has an infinite slope at σ = 0)"}.get(loop, "")
         raise AnalysisError(f"controller.{loop}: the loop is not differentiable at its equilibrium, so it has no "
@@ -193,6 +210,76 @@ def linearise(spec, *, speed_m_s: float, period_s: float | None = None, plant=No
     labels = _labels(spec, eng.delay)
     channels = [_classify(vecs[:, i], idx) for i in range(len(poles))]
     return LoopModel(T, float(speed_m_s), [labels[j] for j in idx], J, poles, channels, x, saturated)
+
+
+def _limits(eng: _Engine, plant) -> str | None:
+    """Which limiter acts at the engine's last :meth:`_Engine.step`: the supply (or torque
+    limit) on the wheel inputs, or the command limiter (``disturbances.limits``); ``None``."""
+    from ..sim.engine import COLUMN
+    u = eng.command()
+    if np.any(np.abs(u) >= plant.input_limit * (1 - 1e-9)):
+        unit = "V supply" if plant.is_dc else "N m torque limit"
+        return f"the ±{plant.input_limit:g} {unit}"
+    if eng.log[eng.k, COLUMN["command_limited"]] != 0.0:
+        return "the command limiter (disturbances.limits)"
+    return None
+
+
+def _limited_near(eng: _Engine, plant, x: np.ndarray, idx: list[int], labels: list[str], rel: float) -> str | None:
+    """Where a limiter acts at the equilibrium ``x`` or within the perturbations of ``rel``
+    that the differentiability check makes: a phrase naming it and where, or ``None``."""
+    eng.step(x)
+    u0 = eng.command()
+    at = _limits(eng, plant)
+    if at is not None:
+        return f"the wheel inputs ({u0[0]:.4g}, {u0[1]:.4g}) sit at {at} at the linearisation point"
+    for j in idx:
+        for sign in (1.0, -1.0):
+            xp = x.copy()
+            xp[j] += sign * rel * max(1.0, abs(x[j]))
+            eng.step(xp)
+            what = _limits(eng, plant)
+            if what is not None:
+                return (f"{what} saturates the wheel inputs ({u0[0]:.4g}, {u0[1]:.4g} at the equilibrium) when "
+                        f"{labels[j]} moves by {rel * max(1.0, abs(x[j])):.2g} from it: the limiter is active at "
+                        "the linearisation point")
+    return None
+
+
+def _smooth_unlimited(spec, plant, T: float, speed_m_s: float, substeps: int, x: np.ndarray, idx: list[int]) -> bool:
+    """Whether the loop is differentiable at ``x`` once the supply (or torque limit) is
+    lifted, the real plant's and the one the controller believes in (its anti-windup
+    saturates at it): then that limit, not the law, is what breaks the linearisation (a
+    switching law such as a sliding mode without a boundary layer stays non-differentiable)."""
+    def lifted(p):
+        act = p.actuator
+        if p.is_dc:
+            act = dataclasses.replace(act, motor=dataclasses.replace(act.motor, supply_voltage_v=1e12))
+        elif hasattr(act, "torque_limit_nm"):
+            act = dataclasses.replace(act, torque_limit_nm=1e12)
+        return dataclasses.replace(p, actuator=act)
+    if not (plant.is_dc or hasattr(plant.actuator, "torque_limit_nm")):
+        return True
+    eng = _Engine(dataclasses.replace(spec, nominal_plant=lifted(spec.nominal_plant)), lifted(plant), T,
+                  speed_m_s, substeps)
+    J = _jacobian(eng.step, x, idx)
+    coarse = _jacobian(eng.step, x, idx, rel=1e-4)
+    return bool(np.all(np.isfinite(J)) and np.abs(J - coarse).max() <= 1e-3 * max(1.0, float(np.abs(J).max())))
+
+
+def _no_equilibrium(eng: _Engine, plant, speed_m_s: float, x: np.ndarray) -> str:
+    """Why the loop has no equilibrium at ``speed_m_s``: the inputs at their limit where
+    Newton's iteration stopped (``x``, or the start where that is not finite), or not."""
+    with np.errstate(all="ignore"):
+        eng.step(x if np.all(np.isfinite(x)) else eng.z0.copy())
+    what = _limits(eng, plant)
+    from ..model.plant import STATE_BOUNDS
+    if speed_m_s > STATE_BOUNDS[V]:
+        why = f"beyond |v| = {STATE_BOUNDS[V]:g} m/s, where a run counts as diverged"
+    else:
+        why = f"its inputs saturate at {what}" if what is not None else "Newton's iteration diverged"
+    return (f"--speed {speed_m_s:g}: no equilibrium of the loop at v = {speed_m_s:g} m/s, more than the robot can "
+            f"hold ({why}); give a lower --speed")
 
 
 def spectral_radius(m: LoopModel, channel: str | None = None) -> float:
@@ -299,6 +386,11 @@ def pieces(spec, m: LoopModel, *, plant=None, outer: bool = True) -> Pieces:
     full = list(range(n)) + list(range(N_STATE, N_STATE + nc)) + list(range(N_STATE + nc, N_STATE + nc + 2 * d))
     where = {j: i for i, j in enumerate(full)}
     labels = _labels(spec, eng.delay)
+    stray = [lab for lab in m.labels if labels.index(lab) not in where]
+    if stray:       # the odometer or an energy that seemed to act: round-off on absurd numbers
+        raise AnalysisError(f"the linearisation is numerically degenerate at v = {m.speed_m_s:g} m/s: "
+                            f"{', '.join(stray)} (bookkeeping that acts on nothing) moves the loop; the robot's or "
+                            "the gains' values are too far from a physical robot's to linearise")
     keep = [where[labels.index(lab)] for lab in m.labels]
     Ak = A[np.ix_(keep, keep)]
     err = float(np.abs(Ak - m.closed).max() / max(1.0, np.abs(m.closed).max())) if outer else math.nan

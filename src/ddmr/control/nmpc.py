@@ -134,6 +134,17 @@ class NonlinearMPC(TrackingLaw):
             raise ValueError(f"controller.{self.section_key()}.{problem}")
         return int(round(1.0 / (self.rate_hz * period_s)))
 
+    def solves(self, period_s: float, n_steps: int) -> int:
+        """The solves of a run of ``n_steps`` control periods (one at sample 0, then one
+        every :meth:`samples_per_solve`), as :class:`Planner` makes them."""
+        return n_steps // self.samples_per_solve(period_s) + 1
+
+    def solve_steps(self, period_s: float, n_steps: int) -> int:
+        """The planning work of a run: its :meth:`solves` times ``horizon_steps`` (an IPOPT
+        iteration costs about as much per interval of the horizon), which
+        :func:`ddmr.analysis.run.check_run_fits` bounds."""
+        return self.solves(period_s, n_steps) * int(self.horizon_steps)
+
     def planner(self, nominal, trajectory, period_s: float, n_steps: int) -> Planner:
         """The planner of one run (the engine calls it): see :class:`Planner`."""
         return Planner(self, nominal, trajectory, period_s, n_steps)

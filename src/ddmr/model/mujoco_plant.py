@@ -89,6 +89,8 @@ from .plant import COPPER, ENERGY, I_L, I_R, N_STATE, ODO, OMEGA, THETA, V, X, Y
 GRAVITY_M_S2 = 9.81
 CONES = ("elliptic", "pyramidal")
 SUPPORTS = ("level", "casters")
+#: MuJoCo steps a new plant takes at rest, its contacts settling, before the run starts.
+SETTLE_STEPS = 500
 #: The casters' contact time constant over the wheels' [-]: softer casters leave the weight on
 #: the wheels as a statically determinate 3-point support would (``support="casters"``).
 CASTER_SOFTNESS = 10.0
@@ -173,6 +175,12 @@ class MujocoSettings:
         """The stepped plant of ``plant`` (the Python-stepped plant protocol of
         :mod:`ddmr.sim.stepped`)."""
         return MujocoPlant(plant, self)
+
+    def physics_steps(self, duration_s: float) -> int:
+        """MuJoCo steps of a run of ``duration_s`` [s]: its own and the settling of the
+        contacts when the plant is made (:data:`SETTLE_STEPS`): the work that
+        :func:`ddmr.analysis.run.check_run_fits` bounds."""
+        return int(round(duration_s / self.timestep_s)) + SETTLE_STEPS
 
     @property
     def resolved_contact_timeconst_s(self) -> float:
@@ -282,7 +290,7 @@ class MujocoPlant:
         # settle at rest once, to start every run at the resting height (and tilt)
         self._rest = None
         self.reset(np.zeros(N_STATE))
-        self.advance(np.zeros(N_STATE), 0.0, 0.0, 500 * settings.timestep_s)
+        self.advance(np.zeros(N_STATE), 0.0, 0.0, SETTLE_STEPS * settings.timestep_s)
         q = self._data.qpos
         if self._level:
             self._rest = (float(q[2]) + plant.robot.wheel_radius_m, None)   # the slide moves from z = R

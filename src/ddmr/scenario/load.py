@@ -160,7 +160,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     def problems(doc) -> list[str]:
         mark = "\0"
         try:
-            validate_data(doc, source=mark)
+            # data only: a user's loop is imported once, by the validation of the whole file
+            # (its FILE.py relative to the scenario file, which is not known here)
+            validate_data(doc, source=mark, allow_code=False)
         except ScenarioError as exc:
             return [p[len(mark) + 2:] for p in exc.problems if p.startswith(mark + ": ")]
         return []
@@ -216,19 +218,25 @@ def _without(data: dict, locs: list[tuple]) -> tuple[dict, bool]:
     return data, removed
 
 
-def validate_data(data: Any, *, source: str = "<scenario>", base_dir: Path | str = ".") -> Scenario:
+def validate_data(data: Any, *, source: str = "<scenario>", base_dir: Path | str = ".",
+                  allow_code: bool = True) -> Scenario:
     """Validate a parsed document; ``ScenarioError`` lists every problem.
 
     After the first round of key errors, the offending keys are dropped (their defaults
     stand in) and the document is checked again, so that problems between keys and those
     only the built objects can see are reported too, not hidden behind the first ones.
+
+    ``allow_code=False`` (reading results): a user's ``velocity_loop = "FILE.py:CLASS"`` is
+    never imported; its section is checked as plain data and the scenario is not built.
     """
-    return validate_and_build(data, source=source, base_dir=base_dir)[0]
+    return validate_and_build(data, source=source, base_dir=base_dir, allow_code=allow_code)[0]
 
 
-def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path | str = "."):
+def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path | str = ".",
+                       allow_code: bool = True):
     """:func:`validate_data` and the :class:`ddmr.scenario.RunSpec` its check built, as
-    ``(scenario, spec)``: for callers that need both (a sweep), built once."""
+    ``(scenario, spec)``: for callers that need both (a sweep), built once (``spec`` is
+    None where ``allow_code=False`` left a user's loop unimported, and so unbuilt)."""
     if not isinstance(data, dict):
         raise ScenarioError([f"{source}: a scenario must be a table of sections, got {type(data).__name__}"])
     from .build import build      # building catches what only the domain objects know
@@ -237,7 +245,10 @@ def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path 
     doc = data
     for _ in range(4):
         try:
-            scenario = Scenario.model_validate(doc, context={"base_dir": str(base_dir)})
+            # a [trajectory] dropped for its own problems: the defaults' one stands in, unreported
+            dropped = "trajectory" in data and "trajectory" not in doc
+            scenario = Scenario.model_validate(doc, context={"base_dir": str(base_dir), "trajectory_dropped": dropped,
+                                                      "allow_code": allow_code})
         except ValidationError as exc:
             # an error at, below or above a location already reported is the same problem again
             errors = [e for e in _collapse_unions(exc.errors())
@@ -248,6 +259,10 @@ def validate_and_build(data: Any, *, source: str = "<scenario>", base_dir: Path 
             if not removed:
                 break
             continue
+        if not allow_code and ":" in scenario.controller.velocity_loop:
+            if not problems:            # building would import the user's loop: read as data only
+                return scenario, None
+            break
         try:
             spec = build(scenario)
         except ScenarioError as exc:
@@ -280,27 +295,23 @@ def nesting_depth(node) -> int:
 
 def read_toml(path: Path | str) -> dict:
     """Parse a TOML file; ``ScenarioError`` (one line naming the file) for anything that is
-    not a UTF-8 TOML document of at most :data:`MAX_INPUT_BYTES` bytes nested at most
-    :data:`MAX_NESTING` levels."""
+    not a regular file (a FIFO, a device, a directory: refused unread) holding a UTF-8 TOML
+    document of at most :data:`MAX_INPUT_BYTES` bytes nested at most :data:`MAX_NESTING` levels."""
+    from .._files import FileReadError, read_limited
     path = Path(path)
     try:
-        size = path.stat().st_size
-        if size > MAX_INPUT_BYTES and path.is_file():
-            raise ScenarioError([f"{path}: {size:,} bytes is larger than the limit for an input file "
-                                 f"({MAX_INPUT_BYTES:,} bytes)"])
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_INPUT_BYTES + 1)
-        if len(raw) > MAX_INPUT_BYTES:        # a pipe or a file that grew
-            raise ScenarioError([f"{path}: larger than the limit for an input file ({MAX_INPUT_BYTES:,} bytes)"])
+        # a regular file only (a FIFO, /dev/zero or a directory is refused unread)
+        raw = read_limited(path, MAX_INPUT_BYTES, "a scenario file")
         text = raw.decode("utf-8")
-    except FileNotFoundError:
-        raise ScenarioError([f"{path}: no such file"]) from None
-    except IsADirectoryError:
-        raise ScenarioError([f"{path}: is a directory, not a scenario file"]) from None
+    except FileReadError as exc:
+        reason = {"missing": "no such file",
+                  "too-large": (f"{exc.size:,} bytes is larger than the limit for an input file "
+                                f"({MAX_INPUT_BYTES:,} bytes)" if exc.size is not None else
+                                f"larger than the limit for an input file ({MAX_INPUT_BYTES:,} bytes)"),
+                  "os": exc.reason.replace("cannot read it:", "cannot read:")}.get(exc.kind, exc.reason)
+        raise ScenarioError([f"{path}: {reason}"]) from None
     except UnicodeDecodeError as exc:
         raise ScenarioError([f"{path}: not UTF-8 text (byte {exc.start})"]) from None
-    except OSError as exc:
-        raise ScenarioError([f"{path}: cannot read: {exc.strerror or exc.__class__.__name__}"]) from None
     try:
         data = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
@@ -314,7 +325,56 @@ def read_toml(path: Path | str) -> dict:
 
 
 def load_scenario(path: Path | str, overrides: list[str] | None = None) -> Scenario:
-    """Read, override (``key.path=value``) and validate a scenario file."""
+    """Read, override (``key.path=value``) and validate a scenario file.
+
+    A problem the file does not have by itself is the overrides' doing, even at another
+    key (a cross-field check, the keys of a ``trajectory.kind`` set, a waypoint file): it
+    is labelled with the override after which it first appears, ``--set KEY=VALUE: ...``."""
     path = Path(path)
-    data = apply_overrides(read_toml(path), overrides or [])
-    return validate_data(data, source=str(path), base_dir=path.parent)
+    raw = read_toml(path)
+    data = apply_overrides(raw, overrides or [])
+    try:
+        return validate_data(data, source=str(path), base_dir=path.parent)
+    except ScenarioError as exc:
+        if not overrides or _names_user_code(raw) or _names_user_code(data):
+            raise       # validating again would import the user's code again: its file labels its problems
+        raise ScenarioError(_label_overrides(raw, list(overrides), exc.problems, path)) from None
+
+
+def _names_user_code(doc) -> bool:
+    """Whether a scenario document names a user's loop (``velocity_loop = "FILE.py:CLASS"``)."""
+    controller = doc.get("controller") if isinstance(doc, dict) else None
+    loop = controller.get("velocity_loop") if isinstance(controller, dict) else None
+    return isinstance(loop, str) and ":" in loop
+
+
+def _label_overrides(raw: dict, overrides: list[str], problems: list[str], path: Path) -> list[str]:
+    """``problems`` (of ``raw`` with ``overrides``, each ``PATH: ...``), those the file does
+    not have by itself labelled with the override that brought them about."""
+    source = str(path)
+
+    def found(doc) -> list[str]:
+        try:
+            validate_data(doc, source=source, base_dir=path.parent)
+        except ScenarioError as exc:
+            return exc.problems
+        return []
+    before, culprits, out = set(found(raw)), {}, []
+    new = [p for p in problems if p not in before and p.startswith(source + ": ")]
+    for k in range(1, len(overrides) + 1):
+        if len(culprits) == len(new):
+            break
+        shown = set(found(apply_overrides(raw, overrides[:k])))
+        for p in new:
+            if p not in culprits and p in shown:
+                culprits[p] = overrides[k - 1]
+    for p in problems:
+        if p not in new:
+            out.append(p)
+            continue
+        problem = p[len(source) + 2:]
+        kind = (apply_overrides(raw, overrides).get("trajectory") or {}).get("kind")
+        if problem.startswith("trajectory.") and "unknown key" in problem and kind is not None:
+            problem += f"; trajectory.kind is {kind!r}"
+        out.append(f"{_override_label(culprits.get(p, overrides[-1]))}: {problem}")
+    return out

@@ -505,6 +505,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                          mode, tab, run, noise, dist, delay, counts, queue, log, progress) if k is not None else rows
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED
+    divergence = None if rows > 0 else divergence_cause(z, log, abs(rows), controller)
     log = log[:abs(rows)]
     columns = np.ascontiguousarray(log.T)          # one signal per row, contiguous
     signals = dict(zip(_LOG_LABELS, columns))
@@ -518,9 +519,32 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
                 ddmr_version=__version__, nominal_plant=nominal,
                 landing_steps=tuple(int(k) for k in run.phase_steps[1:]),
                 backend=None if backend is None else stepper_meta,
-                planner=None if planner is None else planner.stats())
+                planner=None if planner is None else planner.stats(), divergence=divergence)
     return SimResult(t_s=signals["t"], signals=signals, status=status, meta=meta,
                      diverged_at_s=None if status is Status.OK else float(signals["t"][-1]))
+
+
+def divergence_cause(z, log, rows: int, controller: TrackingController) -> dict:
+    """What a run that diverged ran into, for its reason (``SimResult.meta["divergence"]``):
+    ``t_s``, the time its state was found bad (the log's last row, ``rows - 1``); ``state``,
+    the entries of the kernel state ``z`` that are not finite or beyond their bound
+    (:data:`STATE_BOUNDS`), plant first, then the controller's slots (the velocity loop's
+    by their names, ``LOOP.SLOT``), each ``[label, value]``; ``command``, the commands of the
+    last sample (``v_c, ω_c`` of the tracking law, the wheel inputs) that are not finite, at
+    ``command_t_s``."""
+    from ..model.plant import KERNEL_STATE
+    loop = type(controller.velocity)
+    slots = [f"{loop.name}.{n}" for n in getattr(loop, "state", ())][:N_CTRL_STATE - 2]
+    labels = slots + [f"controller[{j}]" for j in range(len(slots), N_CTRL_STATE - 2)] + ["v_c previous",
+                                                                                         "omega_c previous"]
+    bad = [[var.label, float(z[j])] for j, var in enumerate(KERNEL_STATE)
+           if not (math.isfinite(z[j]) and abs(z[j]) <= var.bound)]
+    bad += [[label, float(z[N_STATE + j])] for j, label in enumerate(labels) if not math.isfinite(z[N_STATE + j])]
+    last = log[rows - 2] if rows >= 2 else None
+    command = [] if last is None else [[n, float(last[COLUMN[n]])] for n in ("v_c", "omega_c", "u_R", "u_L")
+                                       if not math.isfinite(last[COLUMN[n]])]
+    return dict(t_s=float(log[rows - 1, 0]), state=bad, command=command,
+                command_t_s=None if last is None else float(last[0]))
 
 
 def reference_grid(trajectory: Trajectory, n_steps: int, substeps: int, h: float, continuous: bool):
