@@ -245,3 +245,19 @@ def test_a_results_directory_edited_to_name_a_plugin_imports_nothing(tmp_path, c
     assert err == (f"ddmr: error: {run / 'scenario.toml'}: controller.other: unknown key (only the "
                    f"section of the velocity loop that runs, velocity_loop = '{evil}:Evil', may be here)\n")
     assert not (tmp_path / "imported.txt").exists() and not (tmp_path / "again.html").exists()
+
+
+def test_a_sweep_over_a_misbehaving_loop_says_so_once(tmp_path, capsys):
+    # the base runs ddmr's PID; the sweep's second controller is the broken loop: every draw
+    # fails with the same problem, which concerns no drawn key, so it is one line, not one a draw
+    shutil.copy(PLUGINS / "four_values.py", tmp_path)
+    (tmp_path / "base.toml").write_text(SCENARIO.read_text().replace("good_p.py:GoodP", "pid"))
+    (tmp_path / "sweep.toml").write_text(
+        'scenario = "base.toml"\nruns = 20\ncontrollers = ["pid", "four_values.py:FourValues"]\n[parameters]\n'
+        '"robot.chassis_mass_kg" = { dist = "uniform", low = 0.5, high = 0.8 }\n')
+    status, out, err = _cli(capsys, "sweep", tmp_path / "sweep.toml", "--out", tmp_path / "out")
+    errors = [line for line in err.splitlines() if not line.startswith(NOTICE)]
+    assert status == 2 and errors == [
+        f"ddmr: error: {tmp_path / 'sweep.toml'}: every draw with {tmp_path / 'four_values.py'}:FourValues (20 of 20): "
+        f"controller.velocity_loop: four_values.py:FourValues: law returns 4 values, expected 5 {LAW}"], err
+    assert not (tmp_path / "out").exists()

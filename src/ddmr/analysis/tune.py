@@ -461,7 +461,8 @@ def load_settings(directory: Path, shown: str | None = None) -> dict:
     shown = shown or str(directory)
     manifest = read_manifest(directory) if directory.is_dir() else None
     if manifest is None or manifest["kind"] != "tune":
-        what = ("it is not a directory" if not directory.is_dir() else "not a ddmr results directory"
+        what = ("no such directory" if not directory.exists() else "it is not a directory" if not directory.is_dir()
+                else "not a ddmr results directory"
                 if manifest is None else f"it holds ddmr {manifest['kind']} results")
         raise TuneError(f"--resume {shown}: holds no ddmr tune study ({what})")
     path, study = directory / SETTINGS, directory / STUDY

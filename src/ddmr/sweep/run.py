@@ -332,6 +332,7 @@ def check_draws(sweep: Sweep, resolved: dict, columns: dict[str, Column], *, sou
     if not found:
         return None if built is None else BuiltRuns(resolved, inverse, built)
     bad: dict[int, tuple[str, str]] = {}     # distinct combination -> (what it drew, its problems)
+    alike = set()                            # (controllers, problems) of problems that concern no drawn key
     for u, per_loop in found:
         values = combos[u][1]
         lines = list(dict.fromkeys(p for loop in sweep.controllers for p in per_loop.get(loop, [])))
@@ -342,7 +343,12 @@ def check_draws(sweep: Sweep, resolved: dict, columns: dict[str, Column], *, sou
         with_loop = f" with {', '.join(only)}" if len(only) < len(sweep.controllers) else ""
         drawn = "; ".join(_shown(k, values[k]) for k in shown)
         bad[u] = (f"{with_loop} ({drawn})" if drawn else with_loop, "; ".join(lines))
+        alike.add((with_loop, "; ".join(lines)) if not concerned else None)
     invalid = np.flatnonzero(np.isin(inverse, np.fromiter(bad, dtype=np.int64)))
+    if invalid.size == n and len(alike) == 1 and None not in alike:
+        # the same problem in every draw, whatever it drew (a controller's, say): said once
+        with_loop, text = alike.pop()
+        raise ScenarioError([f"{source}: every draw{with_loop} ({n:,} of {n:,}): {text}"])
     problems = []
     for i in invalid[:SHOWN_PROBLEMS].tolist():
         drawn, text = bad[int(inverse[i])]
