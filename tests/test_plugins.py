@@ -261,3 +261,12 @@ def test_a_sweep_over_a_misbehaving_loop_says_so_once(tmp_path, capsys):
         f"ddmr: error: {tmp_path / 'sweep.toml'}: every draw with {tmp_path / 'four_values.py'}:FourValues (20 of 20): "
         f"controller.velocity_loop: four_values.py:FourValues: law returns 4 values, expected 5 {LAW}"], err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_loop_file_that_is_not_a_file_is_refused_unread(tmp_path, capsys):
+    import os
+    os.mkfifo(tmp_path / "fifo.py")                 # no writer: reading it would hang for ever
+    (tmp_path / "s.toml").write_text(SCENARIO.read_text().replace("good_p.py:GoodP", "fifo.py:Loop"))
+    status, out, err = _cli(capsys, "validate", tmp_path / "s.toml")
+    assert status == 2 and err == (f"ddmr: error: {tmp_path / 's.toml'}: controller.velocity_loop: 'fifo.py:Loop': "
+                                   f"{tmp_path / 'fifo.py'} is a FIFO (named pipe), not a Python file\n")

@@ -66,8 +66,12 @@ def resolve_loop(spec: str, base_dir: Path | None) -> type[VelocityLoop]:
             register(cls)
         return cls
     check_spec(spec)
-    if not path.is_file():
-        raise ValueError(f"{spec!r}: no such file {path}")
+    from .._files import FileReadError, open_regular
+    try:
+        open_regular(path, "a Python file").close()     # a FIFO or a device is refused unread
+    except FileReadError as exc:
+        raise ValueError(f"{spec!r}: no such file {path}" if exc.kind == "missing" else
+                         f"{spec!r}: {path} {exc.reason}") from None
     resolved = path.resolve()
     module_name = "ddmr_user_" + path.stem + "_" + hashlib.sha256(str(resolved).encode()).hexdigest()[:12]
     module = sys.modules.get(module_name)

@@ -100,7 +100,9 @@ def markdown() -> str:
             "ddmr: error: sweep.toml: draw 1 (robot.chassis_mass_kg = -0.41): robot.chassis_mass_kg: "
             "Input should be greater than 0 (got -0.41)",
             "```", "",
-            "A draw invalid with one controller only says so (`draw 3 with smc (...)`).", "",
+            "A draw invalid with one controller only says so (`draw 3 with smc (...)`); a problem every",
+            "draw has, whatever it drew (a user's loop that does not compile, say), is one line,",
+            "`every draw with my_loop.py:MyLoop (1,000 of 1,000): ...`.", "",
             "## Bounds", "",
             "Estimated from the sweep file alone, before anything is drawn or created; a sweep past",
             "one is refused with the estimate:", "",
