@@ -40,11 +40,14 @@ def _not_regular(path, mode: int, what: str) -> FileReadError:
     return FileReadError(path, "not-regular", f"is {describe_mode(mode)}, not {what}")
 
 
-def open_regular(path: Path | str, what: str = "a file") -> BinaryIO:
+def open_regular(path: Path | str, what: str = "a file", *, follow: bool = True) -> BinaryIO:
     """``path`` opened for reading in binary, if it is a regular file (after following
-    symbolic links); else :class:`FileReadError` (``what`` names what it should be, as in
-    "is a FIFO (named pipe), not a scenario file")."""
+    symbolic links; with ``follow=False`` a link is refused, ``kind = "os"``); else
+    :class:`FileReadError` (``what`` names what it should be, as in "is a FIFO (named pipe),
+    not a scenario file")."""
     flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    if not follow:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
     try:
         fd = os.open(path, flags)
     except FileNotFoundError:
@@ -69,11 +72,12 @@ def open_regular(path: Path | str, what: str = "a file") -> BinaryIO:
         raise
 
 
-def read_limited(path: Path | str, limit: int, what: str = "a file") -> bytes:
+def read_limited(path: Path | str, limit: int, what: str = "a file", *, follow: bool = True) -> bytes:
     """The bytes of the regular file ``path``, at most ``limit`` of them: :class:`FileReadError`
     for anything else, ``kind = "too-large"`` for a larger file (read no further than
-    ``limit + 1`` bytes, so a file that grows while read is caught too)."""
-    with open_regular(path, what) as fh:
+    ``limit + 1`` bytes, so a file that grows while read is caught too); ``follow`` as
+    :func:`open_regular`'s."""
+    with open_regular(path, what, follow=follow) as fh:
         try:
             size = os.fstat(fh.fileno()).st_size
             if size > limit:

@@ -36,7 +36,6 @@ import json
 import os
 import secrets
 import shutil
-import stat
 import tempfile
 from pathlib import Path
 
@@ -46,6 +45,7 @@ except ImportError:           # Windows: no advisory locks; the claim's name sti
     fcntl = None
 
 from .. import __version__
+from .._files import FileReadError, open_regular, read_limited
 
 MANIFEST = ".ddmr.json"
 JOURNAL = ".ddmr.journal"     # files written into a results directory after it was made
@@ -61,31 +61,24 @@ class OutputError(ValueError):
 
 # ---------------------------------------------------------------------------- what ddmr wrote
 
-def _digest_fd(fd: int) -> tuple[int, str]:
-    h = hashlib.sha256()
-    size = 0
-    while block := os.read(fd, 1 << 20):
-        h.update(block)
-        size += len(block)
-    return size, h.hexdigest()
-
-
 def digest(path: Path | str, sizes=None, *, follow: bool = False) -> tuple[int, str] | None:
     """``(size, sha256)`` of the regular file ``path``, not followed through a link unless
     ``follow``; ``None`` for anything else (a link, a FIFO, a device, a directory, a missing
     file), or when ``sizes`` (a set of sizes) is given and the file's size is not among them."""
-    nofollow = 0 if follow else getattr(os, "O_NOFOLLOW", 0)
     try:
-        fd = os.open(path, os.O_RDONLY | nofollow | getattr(os, "O_NONBLOCK", 0))
-    except OSError:
+        fh = open_regular(path, follow=follow)
+    except FileReadError:
         return None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode) or (sizes is not None and st.st_size not in sizes):
+    with fh:
+        size = os.fstat(fh.fileno()).st_size
+        if sizes is not None and size not in sizes:
             return None
-        return _digest_fd(fd)
-    finally:
-        os.close(fd)
+        h = hashlib.sha256()
+        size = 0
+        while block := fh.read(1 << 20):
+            h.update(block)
+            size += len(block)
+    return size, h.hexdigest()
 
 
 def _rel_entries(directory: Path) -> tuple[list[str], list[str]]:
@@ -107,17 +100,9 @@ def _rel_files(directory: Path) -> list[str]:
 def _read_small(path: Path) -> bytes | None:
     """The bytes of the regular file ``path`` (not through a link), at most 64 MiB; else None."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
-    except OSError:
+        return read_limited(path, _MAX_MANIFEST_BYTES, follow=False)
+    except FileReadError:
         return None
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return None
-        with os.fdopen(os.dup(fd), "rb") as fh:
-            data = fh.read(_MAX_MANIFEST_BYTES + 1)
-        return data if len(data) <= _MAX_MANIFEST_BYTES else None
-    finally:
-        os.close(fd)
 
 
 def _entry(value) -> tuple[int, str] | None:
@@ -160,12 +145,10 @@ def read_manifest(directory: Path | str) -> dict | None:
 
 def _read_journal(directory: Path, manifest: dict) -> None:
     try:
-        fd = os.open(directory / JOURNAL, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
-    except OSError:
+        fh = open_regular(directory / JOURNAL, follow=False)
+    except FileReadError:
         return
-    with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-            return
+    with fh:
         for line in fh:
             try:
                 item = json.loads(line)

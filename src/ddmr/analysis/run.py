@@ -187,6 +187,12 @@ MAX_SOLVE_STEPS = 3_000_000
 MAX_PHYSICS_STEPS = 200_000_000
 
 
+def _tracking_law(scenario: Scenario):
+    """The scenario's tracking law, made from its section alone (as :func:`build` makes it)."""
+    c = scenario.controller
+    return c.tracking_class(**c.tracking_section().model_dump())
+
+
 def _work(scenario: Scenario, samples: int) -> tuple[int, int, int]:
     """(integrator steps, solve steps, physics steps) of ``scenario``'s run of ``samples``."""
     sim = scenario.simulation
@@ -196,8 +202,7 @@ def _work(scenario: Scenario, samples: int) -> tuple[int, int, int]:
     physics = 0 if backend is None else backend.physics_steps(n_steps * sim.control_period_s)
     solve = 0
     if getattr(scenario.controller.tracking_class, "solve_steps", None) is not None:     # a planner (NMPC)
-        law = build(scenario).controller.kinematic
-        solve = law.solve_steps(sim.control_period_s, n_steps)
+        solve = _tracking_law(scenario).solve_steps(sim.control_period_s, n_steps)
     return integrator, solve, physics
 
 
@@ -245,9 +250,8 @@ def check_run_work(scenario: Scenario, est: RunEstimate | None = None) -> RunEst
                          f"more than the limit of {limit:,} (about an hour); lower simulation.substeps, shorten "
                          "simulation.duration_s or lengthen simulation.control_period_s")
     if est.solve_steps > MAX_SOLVE_STEPS:
-        cls = scenario.controller.tracking_class
-        law = build(scenario).controller.kinematic
-        key = f"controller.{cls.section_key()}"
+        law = _tracking_law(scenario)
+        key = f"controller.{law.section_key()}"
         raise ValueError(f"{key}.horizon_steps: {law.solves(sim.control_period_s, est.samples - 1):,} solves "
                          f"({law.rate_hz:g} Hz for {sim.duration_s:g} s) of {law.horizon_steps} horizon steps is "
                          f"{est.solve_steps:,} solve steps, about {_hours(est.solve_steps * SOLVE_STEP_COST_S)} of "

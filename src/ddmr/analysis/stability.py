@@ -192,7 +192,7 @@ def linearise(spec, *, speed_m_s: float, period_s: float | None = None, plant=No
         raise AnalysisError(_no_equilibrium(eng, plant, speed_m_s, x))
     eng.step(x)
     u = eng.command()
-    saturated = bool(np.any(np.abs(u) >= plant.input_limit * (1 - 1e-9)))
+    saturated = _at_input_limit(u, plant)
     J = _jacobian(eng.step, x, idx)
     coarse = _jacobian(eng.step, x, idx, rel=1e-4)
     if np.abs(J - coarse).max() > 1e-3 * max(1.0, float(np.abs(J).max())):
@@ -212,12 +212,16 @@ def linearise(spec, *, speed_m_s: float, period_s: float | None = None, plant=No
     return LoopModel(T, float(speed_m_s), [labels[j] for j in idx], J, poles, channels, x, saturated)
 
 
+def _at_input_limit(u: np.ndarray, plant) -> bool:
+    """Whether a wheel input ``u`` sits at the supply (or the torque limit)."""
+    return bool(np.any(np.abs(u) >= plant.input_limit * (1 - 1e-9)))
+
+
 def _limits(eng: _Engine, plant) -> str | None:
     """Which limiter acts at the engine's last :meth:`_Engine.step`: the supply (or torque
     limit) on the wheel inputs, or the command limiter (``disturbances.limits``); ``None``."""
     from ..sim.engine import COLUMN
-    u = eng.command()
-    if np.any(np.abs(u) >= plant.input_limit * (1 - 1e-9)):
+    if _at_input_limit(eng.command(), plant):
         unit = "V supply" if plant.is_dc else "N m torque limit"
         return f"the ±{plant.input_limit:g} {unit}"
     if eng.log[eng.k, COLUMN["command_limited"]] != 0.0:

@@ -101,12 +101,18 @@ def fingerprint(sweep_doc: dict, base_doc: dict) -> str:
 def loop_files(sweep_doc: dict, base_doc: dict) -> dict[str, str]:
     """``{file: sha256}`` of the users' velocity-loop files the sweep runs (absolute paths;
     ``"missing"`` for a file that is gone): an edit to one changes the sweep's numbers."""
-    specs = list(sweep_doc.get("controllers", [])) + [base_doc.get("controller", {}).get("velocity_loop", "")]
+    return loop_file_digests(list(sweep_doc.get("controllers", []))
+                             + [base_doc.get("controller", {}).get("velocity_loop", "")])
+
+
+def loop_file_digests(specs) -> dict[str, str]:
+    """``{file: sha256}`` of the files of the users' ``FILE.py:CLASS`` among ``specs`` (the
+    files absolute; ``"missing"`` for one that is gone, or is a FIFO or a device: never read)."""
     out = {}
     for spec in specs:
         if ":" in spec:
             file = spec.rpartition(":")[0]
-            entry = digest(file, follow=True)     # (a FIFO or a device is "missing", never read)
+            entry = digest(file, follow=True)
             out[file] = entry[1] if entry is not None else "missing"
     return out
 

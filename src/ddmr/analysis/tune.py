@@ -70,20 +70,13 @@ def _digest(path: Path) -> str:
     return entry[1]
 
 
-def _canonical_sha256(doc) -> str:
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
-
-
 def dependencies(settings: dict, robust: "Robust") -> dict:
-    """The fingerprints of everything the study's numbers depend on: the scenario and sweep
-    files, the resolved base (the waypoints a file gives included) and a user's loop file."""
-    loop = settings["loop"]
-    files = {}
-    if ":" in loop:
-        file = loop.rpartition(":")[0]
-        files[file] = _digest(Path(file)) if Path(file).is_file() else "missing"
-    return dict(scenario_sha256=_digest(Path(settings["scenario"])), sweep_sha256=_digest(Path(settings["sweep"])),
-                resolved_sha256=_canonical_sha256(robust.resolved), loop_files=files)
+    """The fingerprints of what the study's numbers depend on beyond the scenario and sweep
+    files (whose own :func:`new_settings` holds): the resolved base (the waypoints a file
+    gives included) and a user's loop file."""
+    from .sweep_report import _canonical, _sha256, loop_file_digests
+    return dict(resolved_sha256=_sha256(_canonical(robust.resolved)),
+                loop_files=loop_file_digests([settings["loop"]]))
 
 
 def knobs(scenario, loop: str, ranges: dict[str, tuple[float, float]], only=None) -> list[Knob]:
@@ -455,6 +448,7 @@ def load_settings(directory: Path, shown: str | None = None) -> dict:
     directory's manifest (byte for byte as ddmr wrote it) and in every key, ``study.db`` an
     SQLite database, the scenario and sweep files unchanged (the rest of the study's
     dependencies: :func:`check_dependencies`)."""
+    from .._files import FileReadError, open_regular, read_limited
     from ..scenario.load import MAX_INPUT_BYTES
     from .outputs import digest, read_manifest
     directory = Path(directory)
@@ -466,30 +460,35 @@ def load_settings(directory: Path, shown: str | None = None) -> dict:
                 if manifest is None else f"it holds ddmr {manifest['kind']} results")
         raise TuneError(f"--resume {shown}: holds no ddmr tune study ({what})")
     path, study = directory / SETTINGS, directory / STUDY
-    entry = digest(path)
-    if entry is None or entry not in manifest["files"].get(SETTINGS, set()):
-        raise TuneError(f"--resume {shown}: {SETTINGS} is " + ("missing or not a file" if entry is None else
-                        "not the file ddmr wrote (edited or damaged)") + "; start a new study in another directory")
-    if entry[0] > MAX_INPUT_BYTES:
-        raise TuneError(f"--resume {shown}: {SETTINGS}: larger than {MAX_INPUT_BYTES:,} bytes; not a file ddmr wrote")
     try:
-        doc = json.loads(path.read_bytes().decode("utf-8"))
+        raw = read_limited(path, MAX_INPUT_BYTES, SETTINGS, follow=False)
+    except FileReadError as exc:
+        what = "missing or not a file" if exc.kind != "too-large" else f"larger than {MAX_INPUT_BYTES:,} bytes"
+        raise TuneError(f"--resume {shown}: {SETTINGS} is {what}; start a new study in another directory") from None
+    if (len(raw), hashlib.sha256(raw).hexdigest()) not in manifest["files"].get(SETTINGS, set()):
+        raise TuneError(f"--resume {shown}: {SETTINGS} is not the file ddmr wrote (edited or damaged); start a new "
+                        "study in another directory")
+    try:
+        doc = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise TuneError(f"--resume {shown}: {SETTINGS}: not JSON ({exc.__class__.__name__}); the file is damaged: "
                         "start a new study in another directory") from None
     settings = _check_settings(doc, shown)
-    head = b""
-    if digest(study) is not None:
-        with open(study, "rb") as fh:
+    try:
+        with open_regular(study, STUDY, follow=False) as fh:
             head = fh.read(16)
+    except FileReadError:
+        raise TuneError(f"--resume {shown}: {STUDY} is missing or not a file; the study cannot be continued: "
+                        "start a new one") from None
     if head != b"SQLite format 3\x00":
-        raise TuneError(f"--resume {shown}: {STUDY} is " + ("missing or not a file" if digest(study) is None else
-                        "not an SQLite database") + "; the study cannot be continued: start a new one")
+        raise TuneError(f"--resume {shown}: {STUDY} is not an SQLite database; the study cannot be continued: "
+                        "start a new one")
     for key, what in (("scenario", "the scenario"), ("sweep", "the sweep file")):
         p = Path(settings[key])
-        if digest(p, follow=True) is None:
+        entry = digest(p, follow=True)
+        if entry is None:
             raise TuneError(f"--resume {shown}: {what} {p} is gone (or not a file)")
-        if _digest(p) != settings[f"{key}_sha256"]:
+        if entry[1] != settings[f"{key}_sha256"]:
             raise TuneError(f"--resume {shown}: {what} {p} changed since the study began; a study continues "
                             "only on the same problem: start a new one in another directory")
     return settings

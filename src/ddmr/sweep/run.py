@@ -27,7 +27,7 @@ import numpy as np
 from ..scenario.keys import KeyPathError, parse_key, related, set_key
 from ..scenario.load import ScenarioError, validate_and_build, validate_data
 from ..sim.batch import METRIC_KEYS, simulate_batch
-from .spec import Column, Fixed, Sweep, draw_columns
+from .spec import Column, Fixed, Sweep, draw_columns, single_run_value
 
 #: The position-error trace of a run is kept every this many seconds (rounded to a whole
 #: number of control periods).
@@ -72,12 +72,11 @@ def resolve_base(base: dict, *, source: str = "base scenario", base_dir: Path | 
     :class:`ScenarioError` for an invalid base.
     """
     resolved = validate_data(base, source=source, base_dir=base_dir).model_dump(mode="json", exclude_none=True)
-    if resolved.get("plant", {}).get("model") == "mujoco":
+    if single_run_value(("plant", "model"), resolved.get("plant", {}).get("model")):
         raise ScenarioError([f"{source}: plant.model: a MuJoCo plant runs only in the single-run engine "
                              "(ddmr run), not in a sweep: set plant.model = \"reduced\" in the base"])
-    from ..control.protocol import get_tracking
     tracking = resolved.get("controller", {}).get("tracking", "kbbc")
-    if get_tracking(tracking).single_run_only:
+    if single_run_value(("controller", "tracking"), tracking):
         raise ScenarioError([f"{source}: controller.tracking: {tracking!r} runs only in the single-run engine "
                              "(ddmr run, ddmr compare without --sweep), not in a sweep: choose another tracking law"])
     trajectory = resolved.get("trajectory", {})

@@ -155,7 +155,7 @@ def check_scheduler(address: str, timeout: float | None = None) -> str:
     scheme, loc, host, port = parse(address)
     if scheme == "tcp":
         _greeting(address, host, port, timeout)
-        address_ok = f"tcp://{loc if _port_given(loc) else f'{loc}:{port}'}"
+        address_ok = f"tcp://[{host}]:{port}" if ":" in host else f"tcp://{host}:{port}"   # the port made explicit
     else:
         address_ok = f"{scheme}://{loc}"
     try:
@@ -172,7 +172,3 @@ def check_scheduler(address: str, timeout: float | None = None) -> str:
         raise _fail(address, f"{what}, not a scheduler: give the scheduler's address (`dask scheduler` prints it)")
     return address_ok
 
-
-def _port_given(loc: str) -> bool:
-    """Whether a ``HOST[:PORT]`` location names its port."""
-    return bool(loc.rpartition("]")[2].startswith(":")) if loc.startswith("[") else ":" in loc

@@ -224,7 +224,7 @@ _SINGLE_RUN_KEYS = {("controller", "tracking"): "draw only tracking laws a sweep
                     ("plant", "model"): 'a sweep runs plant.model = "reduced" only'}
 
 
-def _single_run_value(target: tuple, value) -> bool:
+def single_run_value(target: tuple, value) -> bool:
     """Whether ``value`` at ``target`` (plant.model, controller.tracking) is one only the
     single-run engine runs (a registered law's name only: a user's FILE.py is not imported here)."""
     if not isinstance(value, str):
@@ -253,7 +253,7 @@ def _single_run_only(sweep: Sweep) -> list[str]:
                 inner = value
                 for part in target[len(parts):]:      # a drawn table: its entry
                     inner = inner.get(part) if isinstance(inner, dict) else None
-                if _single_run_value(target, inner):
+                if single_run_value(target, inner):
                     name = format_key(list(target))
                     where = f' ({name} = "{inner}")' if len(parts) < len(target) else ""
                     shown = repr(values) if len(repr(values)) <= 60 else repr(values)[:57] + "..."
