@@ -19,6 +19,7 @@ into numba's dispatcher wherever a module holds it (and a call or an attribute o
 import contextlib
 import functools
 import hashlib
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -126,15 +127,17 @@ def ready():
 
 def source_hash(root: Path | None = None) -> bytes:
     """SHA-256 of the ``.py`` files under ``root`` (default: the ddmr package, hashed once per
-    process) that can hold compiled code, those that name ``numba`` or ``_jit``: their paths
-    and contents. (A file of neither, the CLI's or a report's, cannot be inside a kernel.)"""
+    process) that can hold compiled code, those that import ``numba`` or ``ddmr._jit``
+    (:data:`_COMPILED`): their paths and contents. (A file that imports neither, the CLI's or
+    a report's, cannot be inside a kernel, even where a comment names numba: an edit to it
+    recompiles nothing.)"""
     if root is None and _HASH:
         return _HASH[0]
     digest = hashlib.sha256()
     base = _PACKAGE if root is None else Path(root)
     for path in sorted(base.rglob("*.py")):
         text = path.read_bytes()
-        if b"numba" in text or b"_jit" in text:
+        if _COMPILED.search(text):
             digest.update(path.relative_to(base).as_posix().encode() + b"\0" + text)
     if root is None:
         _HASH.append(digest.digest())
@@ -142,6 +145,9 @@ def source_hash(root: Path | None = None) -> bytes:
 
 
 _PACKAGE = Path(__file__).resolve().parent
+#: An import of numba or of ``ddmr._jit``: what a file needs to define compiled code.
+_COMPILED = re.compile(rb"^[ \t]*(from[ \t]+[.\w]*_jit[ \t]+import|import[ \t]+numba|from[ \t]+numba[.\w]*[ \t]+import)",
+                       re.M)
 _HASH: list[bytes] = []
 
 

@@ -12,7 +12,7 @@ import pytest
 from ddmr.model.dynamics import generalized_inertias, inertia_matrix, kinetic_energy_j
 from ddmr.model.params import Payload, RobotParams
 from ddmr.model.plant import IdealTorque, Plant
-from ddmr.sim.engine import _payload_phases, replay
+from ddmr.sim.engine import payload_phases, replay
 
 ROBOT = RobotParams(chassis_mass_kg=50.0, wheel_mass_kg=2.0, chassis_inertia_kgm2=4.0, wheel_inertia_axle_kgm2=0.02,
                     wheel_inertia_diameter_kgm2=0.01, wheel_radius_m=0.1, half_track_m=0.3, com_offset_m=0.05)
@@ -67,7 +67,7 @@ def test_a_sideways_payload_landing_from_rest_conserves_the_generalized_momentum
     """M (v, ω) before the landing equals M' (v⁺, ω⁺) after: the velocities mix."""
     plant = Plant(robot=ROBOT, actuator=IdealTorque())
     pay = Payload(mass_kg=100.0, time_s=1.0, offset_m=0.3, lateral_offset_m=0.25, inertia_kgm2=8.0, landing="at_rest")
-    steps, plants, jumps = _payload_phases(plant, [pay], 0.01)
+    steps, plants, jumps = payload_phases(plant, [pay], 0.01)
     j = np.array(jumps[1]).reshape(2, 2)
     q = np.array([1.2, 0.5])
     m0 = np.array(inertia_matrix(plants[0].robot))
@@ -77,7 +77,7 @@ def test_a_sideways_payload_landing_from_rest_conserves_the_generalized_momentum
     # an inelastic impact loses energy, never gains it
     assert kinetic_energy_j(*(j @ q), plants[1].robot) < kinetic_energy_j(*q, plants[0].robot)
     # on the axis, the old ratios M/M'
-    steps, plants, jumps = _payload_phases(plant, [Payload(mass_kg=100.0, time_s=1.0, landing="at_rest")], 0.01)
+    steps, plants, jumps = payload_phases(plant, [Payload(mass_kg=100.0, time_s=1.0, landing="at_rest")], 0.01)
     mv0, mw0 = generalized_inertias(plants[0].robot)
     mv1, mw1 = generalized_inertias(plants[1].robot)
     assert jumps[1] == [mv0 / mv1, 0.0, 0.0, mw0 / mw1]

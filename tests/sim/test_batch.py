@@ -8,7 +8,7 @@ import pytest
 from ddmr.analysis.metrics import run_metrics
 from ddmr.scenario import build, validate_data
 from ddmr.sim.batch import LANES, METRIC_KEYS, log_metrics, simulate_batch
-from ddmr.sim.engine import _LOG_LABELS
+from ddmr.sim.engine import LOG_LABELS
 
 
 def _spec(**sections):
@@ -88,7 +88,7 @@ def _single_metrics(spec):
     r = spec.simulate()
     totals = r.meta["totals"]       # (the running peaks and squared integrals: only their last row is read)
     log = np.column_stack([r[name] if name in r.signals else np.full_like(r.t_s, totals.get(name, 0.0))
-                           for name in _LOG_LABELS])
+                           for name in LOG_LABELS])
     out = np.full(len(METRIC_KEYS), np.nan)
     landing = np.array([0, *r.meta["landing_steps"]], dtype=np.int64)
     log_metrics(log, log.shape[0], spec.sim_kwargs["control_period_s"], spec.plant.is_dc,
@@ -158,7 +158,7 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
                      disturbances={"payload": [{"mass_kg": 0.25 * j, "time_s": 1.0}]},
                      simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]}, **ideal)
 
-    # run by run is _run_kernel, the single run's own loop, for any type: two laws suffice
+    # run by run is run_kernel, the single run's own loop, for any type: two laws suffice
     # (each other law compiles its own copies of every kernel, tens of seconds in a cold CI)
     alone = [(t, v) for t, v in combos if t in ("kbbc", "ramsete")]
     batches = []

@@ -19,7 +19,7 @@ import pytest
 
 from ddmr import Payload, Plant, RobotParams
 from ddmr.scenario import build, validate_data
-from ddmr.sim.engine import _payload_phases
+from ddmr.sim.engine import payload_phases
 
 
 def _point_mass_matrix(m, a, b, theta):
@@ -72,7 +72,7 @@ def test_the_velocity_jump_is_the_full_coordinate_impulse_solution(mass_kg, offs
     (x, y, θ, φ_R, φ_L) with the three constraints as impulses (a KKT system)."""
     robot = RobotParams(chassis_mass_kg=3.0, wheel_radius_m=0.05, half_track_m=0.15, com_offset_m=0.02)
     plant = Plant(robot=robot)
-    _, plants, jumps = _payload_phases(plant, [Payload(mass_kg=mass_kg, time_s=1.0, offset_m=offset_m,
+    _, plants, jumps = payload_phases(plant, [Payload(mass_kg=mass_kg, time_s=1.0, offset_m=offset_m,
                                                        lateral_offset_m=lateral_m, inertia_kgm2=inertia,
                                                        landing="at_rest")], 1e-3)
     v, omega, theta = 0.8, -1.3, 0.4
@@ -89,9 +89,9 @@ def test_payloads_landing_together_compose():
     plant = Plant()
     both = [Payload(mass_kg=1.0, time_s=2.0, landing="at_rest"), Payload(mass_kg=0.5, time_s=2.0, landing="at_rest")]
     one = [Payload(mass_kg=1.5, time_s=2.0, landing="at_rest")]
-    assert np.allclose(_payload_phases(plant, both, 1e-3)[2][1], _payload_phases(plant, one, 1e-3)[2][1], rtol=1e-14)
+    assert np.allclose(payload_phases(plant, both, 1e-3)[2][1], payload_phases(plant, one, 1e-3)[2][1], rtol=1e-14)
     moving = [Payload(mass_kg=1.0, time_s=2.0)]
-    assert _payload_phases(plant, moving, 1e-3)[2] == [[1.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 1.0]]
+    assert payload_phases(plant, moving, 1e-3)[2] == [[1.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 1.0]]
 
 
 @pytest.mark.parametrize("mode", ["sampled", "continuous"])

@@ -40,9 +40,9 @@ class IdealVelocityLoop(VelocityLoop):
         return {"placeholder": 0.0}
 
     def check_plant(self, nominal) -> None:
-        if not nominal.is_velocity:
-            raise ValueError("velocity_loop 'none' (ideal velocity tracking) drives ideal velocity-controlled "
-                             "wheels: set actuator.kind = \"velocity\" (Plant(actuator=IdealVelocity()))")
+        if not nominal.takes_wheel_speeds:
+            raise ValueError("velocity_loop 'none' (ideal velocity tracking) drives velocity-controlled wheels: set "
+                             "actuator.kind = \"velocity\" or \"velocity_lag\" (Plant(actuator=IdealVelocity()))")
 
 
 @jit_inline

@@ -239,8 +239,8 @@ class Family:
         try:
             return self.registry[name]
         except KeyError:
-            users = " or FILE.py:CLASS" if self.base is VelocityLoop else ""
-            raise ValueError(f"unknown {self.what} {name!r}; expected one of {tuple(self.registry)}{users}") from None
+            raise ValueError(f"unknown {self.what} {name!r}; expected one of {tuple(self.registry)} "
+                             "or FILE.py:CLASS") from None
 
     def _layout(self) -> dict[type, tuple[int, int]]:
         if "offsets" not in self._union:

@@ -89,8 +89,8 @@ class TrackingController:
                        w_max=limits.angular_z_max_velocity,
                        a_w_max=limits.angular_z_max_acceleration,
                        wheel_max=limits.wheel_max_velocity)
-        if nominal.is_velocity and self.velocity.name != "none":
-            raise ValueError(f"ideal velocity-controlled wheels (IdealVelocity, actuator.kind = \"velocity\") take "
+        if nominal.takes_wheel_speeds and self.velocity.name != "none":
+            raise ValueError(f"velocity-controlled wheels (actuator.kind = {nominal.actuator.name!r}) take "
                              f"wheel-speed commands from velocity_loop 'none', not from {self.velocity.name!r}")
         return ControllerConsts(loop=kernel_loop_consts(self.velocity, nominal),
                                 track=kernel_tracking_consts(self.kinematic, nominal),

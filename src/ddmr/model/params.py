@@ -18,8 +18,8 @@ MOTOR_ASSUMPTION_NOTE = (
 )
 
 
-def _check(obj, name: str, *, positive: bool = False, nonneg: bool = False,
-           upper: float | None = None, unit: str = "") -> None:
+def check_number(obj, name: str, *, positive: bool = False, nonneg: bool = False,
+                 upper: float | None = None, unit: str = "") -> None:
     value = getattr(obj, name)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise TypeError(f"`{name}` must be a number{unit and f' [{unit}]'}, got {value!r}.")
@@ -315,10 +315,10 @@ class Payload:
     inertia_kgm2: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(self, "mass_kg", nonneg=True, unit="kg")
-        _check(self, "time_s", nonneg=True, unit="s")
-        _check(self, "offset_m", unit="m")
-        _check(self, "lateral_offset_m", unit="m")
-        _check(self, "inertia_kgm2", nonneg=True, unit="kg m^2")
+        check_number(self, "mass_kg", nonneg=True, unit="kg")
+        check_number(self, "time_s", nonneg=True, unit="s")
+        check_number(self, "offset_m", unit="m")
+        check_number(self, "lateral_offset_m", unit="m")
+        check_number(self, "inertia_kgm2", nonneg=True, unit="kg m^2")
         if self.landing not in LANDINGS:
             raise ValueError(f"`landing` must be one of {LANDINGS}, got {self.landing!r}.")

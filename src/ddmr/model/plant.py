@@ -1,4 +1,4 @@
-"""The plant: body dynamics, kinematics and one of three actuator models.
+"""The plant: body dynamics, kinematics and one of the actuator models.
 
 State (named by :data:`STATE_LABELS`)::
 
@@ -16,7 +16,9 @@ saturated at ``±U_max``. With :class:`IdealTorque` (a current-controlled drive)
 is the pair of wheel torques ``(τ_R, τ_L)`` [N m], limited to ``±τ_max``; the currents
 are then not states (they stay 0 and are dropped from outputs). With :class:`IdealVelocity`
 the input is the pair of wheel speeds ``(ω_R, ω_L)`` [rad/s], followed at once: the
-kinematic unicycle, for ideal velocity tracking (``velocity_loop = "none"``).
+kinematic unicycle, for ideal velocity tracking (``velocity_loop = "none"``). With
+:class:`ddmr.model.velocity_lag.VelocityLag` the wheel speeds follow the command with a
+lag, an acceleration limit and a transport delay.
 """
 
 from __future__ import annotations
@@ -27,83 +29,23 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit_inline, njit
-from .._vecmath import SINCOS_MAX_ABS
+from .._jit import jit_inline
+from .actuator import (ACTUATOR_DC, ACTUATOR_TORQUE, ACTUATOR_VELOCITY, ACTUATORS, Actuator, DCMotors,  # noqa: F401
+                       IdealTorque, IdealVelocity)
 from .dynamics import body_accelerations, generalized_inertias
 from .kinematics import pose_rates, wheel_speeds
 from .motor import current_rate, saturate
-from .params import MotorParams, RobotParams, SupplyParams, _check
-
-class StateVar(NamedTuple):
-    """One entry of the kernel state: its label and unit, the bound beyond which a run has
-    diverged (``math.inf``: none), whether the plant's physical state has it (logged as a
-    signal), and whether a controller may measure it."""
-
-    label: str
-    unit: str
-    bound: float = math.inf
-    physical: bool = True
-    measured: bool = True
-    description: str = ""
-
-
-#: The kernel state, declared once: every engine's layout, the logged state signals, what a
-#: controller measures and the divergence bounds come from here. After the physical state and
-#: the odometer, the run's totals, integrated with the motion (rates in :func:`plant_rates`):
-#: energies [J] and the integrals of the squared torques and currents (for their RMS), then the
-#: peaks of ``|τ|`` and ``|i|``, taken after every integrator step (:func:`track_peaks`; their
-#: rates are 0), so that a run's peaks and RMS are the plant's, not only the control samples'.
-KERNEL_STATE = (
-    StateVar("x", "m", description="position of C, the axle midpoint"),
-    StateVar("y", "m"),
-    StateVar("theta", "rad", SINCOS_MAX_ABS, description="heading, integrated (not wrapped)"),
-    StateVar("v", "m/s", 50.0, description="forward speed of C"),
-    StateVar("omega", "rad/s", 500.0, description="yaw rate"),
-    StateVar("i_R", "A", 1000.0, description="armature currents (DC motors only)"),
-    StateVar("i_L", "A", 1000.0),
-    StateVar("odo", "m", physical=False, description="odometer ∫ v dt: the wheel angles are (odo ± L θ)/R"),
-    StateVar("electrical_energy", "J", physical=False, measured=False,
-             description="∫ Σ u_j i_j dt at the motor terminals (net: energy fed back counts negative)"),
-    StateVar("copper_loss", "J", physical=False, measured=False, description="∫ Σ R_a i_j² dt"),
-    StateVar("gear_loss", "J", physical=False, measured=False,
-             description="∫ Σ (N K_t i_j − τ_j) ω_j dt, the gearboxes' loss (>= 0)"),
-    StateVar("friction_loss", "J", physical=False, measured=False, description="∫ Σ b ω_j² dt"),
-    StateVar("supply_loss", "J", physical=False, measured=False,
-             description="∫ R_s I_s² dt, in the supply's internal resistance"),
-    StateVar("brake_energy", "J", physical=False, measured=False,
-             description="energy fed back that a driver without regeneration dissipates"),
-    StateVar("tau_R_sq", "N^2 m^2 s", physical=False, measured=False, description="∫ τ_R² dt"),
-    StateVar("tau_L_sq", "N^2 m^2 s", physical=False, measured=False, description="∫ τ_L² dt"),
-    StateVar("i_R_sq", "A^2 s", physical=False, measured=False, description="∫ i_R² dt"),
-    StateVar("i_L_sq", "A^2 s", physical=False, measured=False, description="∫ i_L² dt"),
-    StateVar("tau_R_peak", "N m", physical=False, measured=False, description="max |τ_R| so far"),
-    StateVar("tau_L_peak", "N m", physical=False, measured=False, description="max |τ_L| so far"),
-    StateVar("i_R_peak", "A", physical=False, measured=False, description="max |i_R| so far"),
-    StateVar("i_L_peak", "A", physical=False, measured=False, description="max |i_L| so far"),
-)
-_NAMES = [v.label for v in KERNEL_STATE]
-X, Y, THETA, V, OMEGA, I_R, I_L, ODO, ENERGY, COPPER = (_NAMES.index(n) for n in
-    ("x", "y", "theta", "v", "omega", "i_R", "i_L", "odo", "electrical_energy", "copper_loss"))
-GEAR, FRICTION, SUPPLY_LOSS, BRAKE, TAU_SQ, I_SQ, TAU_PEAK, I_PEAK = (_NAMES.index(n) for n in (
-    "gear_loss", "friction_loss", "supply_loss", "brake_energy", "tau_R_sq", "i_R_sq", "tau_R_peak", "i_R_peak"))
-N_STATE = len(KERNEL_STATE)
-#: The run's totals (energies, squared integrals, peaks): entries ENERGY .. N_STATE − 1.
-TOTAL_LABELS = tuple(_NAMES[ENERGY:])
-STATE_LABELS = tuple(v.label for v in KERNEL_STATE if v.physical)
-STATE_UNITS = tuple(v.unit for v in KERNEL_STATE if v.physical)
-N_MEASURED = sum(v.measured for v in KERNEL_STATE)   # a controller sees the first N_MEASURED
-STATE_BOUNDS = tuple(v.bound for v in KERNEL_STATE)
-
-ACTUATOR_DC = 0        # the ``kind`` of DCMotors, IdealTorque and IdealVelocity in the compiled rates
-ACTUATOR_TORQUE = 1
-ACTUATOR_VELOCITY = 2
-
+from .params import MotorParams, RobotParams
+from .state import (BRAKE, COPPER, ENERGY, FRICTION, GEAR, I_L, I_PEAK, I_R, I_SQ, KERNEL_STATE,  # noqa: F401
+                    N_MEASURED, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, STATE_UNITS, SUPPLY_LOSS, TAU_PEAK,
+                    TAU_SQ, THETA, TOTAL_LABELS, V, X, Y, StateVar, state_function)
+from .velocity_lag import ACTUATOR_VELOCITY_LAG, VelocityLag, lag_rates
 
 class PlantConsts(NamedTuple):
     """Flat constants of the plant for the compiled kernels (built by :meth:`Plant.consts`;
     ``u_max`` is inf for ideal velocity)."""
 
-    actuator: int   # ACTUATOR_DC, ACTUATOR_TORQUE or ACTUATOR_VELOCITY
+    actuator: int   # ACTUATOR_DC, ACTUATOR_TORQUE, ACTUATOR_VELOCITY or ACTUATOR_VELOCITY_LAG
     m_c_d: float    # m_c d [kg m]
     M_v: float      # m + 2 I_w / R^2 [kg]
     M_w: float      # I + 2 L^2 I_w / R^2 [kg m^2]
@@ -120,96 +62,14 @@ class PlantConsts(NamedTuple):
     R_s: float      # the supply's internal resistance [ohm]
     regen: float    # 1: the driver feeds energy back to the supply; 0: it dissipates it
     m_c_dy: float   # m_c d_y [kg m]: the chassis' centre of mass to the left of the x axis
-
-
-#: The axis label and the plural name of each actuator kind's wheel inputs, for plots
-#: (``f"Wheel {name}"``).
-INPUT_AXIS = {"dc": ("voltage [V]", "voltages"), "torque": ("torque command [N m]", "torque commands"),
-              "velocity": ("wheel speed command [rad/s]", "speed commands")}
+    tau_s: float    # the wheels' lag [s] (VelocityLag; 1 otherwise)
+    a_max: float    # the wheels' acceleration limit [rad/s^2] (VelocityLag; inf otherwise)
 
 
 def input_axis(kinds) -> tuple[str, str]:
-    """:data:`INPUT_AXIS` of the actuator kinds ``kinds`` together (joined by "or" where they differ)."""
-    found = [INPUT_AXIS[k] for k in dict.fromkeys(kinds)] or [INPUT_AXIS["dc"]]
+    """The ``input_axis`` of the actuator kinds ``kinds`` together (joined by "or" where they differ)."""
+    found = [ACTUATORS[k].input_axis for k in dict.fromkeys(kinds)] or [DCMotors.input_axis]
     return " or ".join(a for a, _ in found), " or ".join(b for _, b in found)
-
-
-class Actuator:
-    """What drives the wheels, declared for the engines: ``kind`` (the branch of the compiled
-    rates, :func:`plant_rates`), the physical states it adds (``n_state``: the first entries
-    of :data:`KERNEL_STATE`), its inputs and their unit, and ``input_limit``."""
-
-    name: str
-    kind: int
-    n_state: int
-    inputs: tuple[str, str]
-    input_unit: str
-
-    @property
-    def input_limit(self) -> float:
-        raise NotImplementedError
-
-
-@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
-class DCMotors(Actuator):
-    """Two armature-voltage-controlled DC motors behind a driver; input ``(u_R, u_L)`` [V].
-
-    The driver limits the armature current to ``motor.current_limit_a`` (if set) and draws
-    from a supply of ``motor.supply_voltage_v`` behind ``supply.internal_resistance_ohm``
-    (:func:`driver_voltages`)."""
-
-    motor: MotorParams = MotorParams()
-    supply: SupplyParams = SupplyParams()
-    name = "dc"
-    kind = 0
-    n_state = 7
-    inputs = ("u_R", "u_L")
-    input_unit = "V"
-
-    @property
-    def input_limit(self) -> float:
-        return self.motor.supply_voltage_v
-
-
-@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
-class IdealTorque(Actuator):
-    """Ideal current-controlled drives: the commanded wheel torque acts at once, within ``±torque_limit_nm``.
-
-    The default limit, 1.9 N m, is about the stall torque of the default (assumed) DC motor.
-    """
-
-    torque_limit_nm: float = 1.9
-    name = "torque"
-    kind = 1
-    n_state = 5
-    inputs = ("tau_R", "tau_L")
-    input_unit = "N m"
-
-    @property
-    def input_limit(self) -> float:
-        return self.torque_limit_nm
-
-    def __post_init__(self) -> None:
-        _check(self, "torque_limit_nm", positive=True, unit="N m")
-
-
-@dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
-class IdealVelocity(Actuator):
-    """Ideal velocity-controlled wheels: each wheel turns at its commanded speed ``(ω_R, ω_L)``
-    [rad/s] at once, so the body moves at ``v = R (ω_R + ω_L)/2``, ``ω = R (ω_R − ω_L)/(2L)``
-    (the kinematic unicycle; the body's dynamics and the motors are not simulated, a payload
-    changes nothing). What ``velocity_loop = "none"`` drives: ideal velocity tracking, the
-    baseline that shows a tracking law alone."""
-
-    name = "velocity"
-    kind = 2
-    n_state = 5
-    inputs = ("w_R", "w_L")
-    input_unit = "rad/s"
-
-    @property
-    def input_limit(self) -> float:
-        return math.inf
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
@@ -226,14 +86,14 @@ class Plant:
     """
 
     robot: RobotParams = RobotParams()
-    actuator: DCMotors | IdealTorque | IdealVelocity = DCMotors()
+    actuator: DCMotors | IdealTorque | IdealVelocity | VelocityLag = DCMotors()
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, RobotParams):
             raise TypeError(f"`robot` must be a RobotParams, got {type(self.robot).__name__}.")
         if not isinstance(self.actuator, Actuator):
-            raise TypeError(
-                f"`actuator` must be DCMotors, IdealTorque or IdealVelocity, got {type(self.actuator).__name__}.")
+            names = ", ".join(c.__name__ for c in ACTUATORS.values())
+            raise TypeError(f"`actuator` must be one of {names}, got {type(self.actuator).__name__}.")
 
     @property
     def is_dc(self) -> bool:
@@ -243,6 +103,11 @@ class Plant:
     def is_velocity(self) -> bool:
         """Whether the wheels are ideal velocity sources (:class:`IdealVelocity`)."""
         return isinstance(self.actuator, IdealVelocity)
+
+    @property
+    def takes_wheel_speeds(self) -> bool:
+        """Whether the inputs are wheel speeds [rad/s] (:class:`IdealVelocity`, :class:`VelocityLag`)."""
+        return self.actuator.takes_wheel_speeds
 
     @property
     def n_state(self) -> int:
@@ -286,10 +151,13 @@ class Plant:
                                m.back_emf_constant_v_s_rad * m.gear_ratio,
                                m.viscous_friction_nm_s_rad, m.supply_voltage_v, m.gear_efficiency,
                                math.inf if m.current_limit_a is None else m.current_limit_a,
-                               sup.internal_resistance_ohm, 1.0 if sup.regeneration else 0.0, m_c_dy)
+                               sup.internal_resistance_ohm, 1.0 if sup.regeneration else 0.0, m_c_dy, 1.0, math.inf)
+        lag = self.actuator if isinstance(self.actuator, VelocityLag) else None
         return PlantConsts(self.actuator.kind, r.chassis_mass_kg * r.com_offset_m, M_v, M_w,
                            r.wheel_radius_m, r.half_track_m, 1.0, 1.0, 0.0, 0.0, 0.0,
-                           self.actuator.input_limit, 1.0, math.inf, 0.0, 1.0, m_c_dy)
+                           self.actuator.input_limit, 1.0, math.inf, 0.0, 1.0, m_c_dy,
+                           1.0 if lag is None else lag.tau_s,
+                           math.inf if lag is None else float(lag.max_wheel_accel_rad_s2))
 
 
 @jit_inline
@@ -307,10 +175,11 @@ def gear_torque(i, w, c):
 def wheel_drive_torques(i_r, i_l, u_r, u_l, c, w_r=0.0, w_l=0.0):
     """Torques ``(τ_R, τ_L)`` [N m] the actuators put on the wheels (before friction), from
     the currents [A] and the wheel speeds [rad/s] (DC motors, :func:`gear_torque`) or the raw
-    commands [N m] (ideal torque); 0 for ideal velocity (whose wheels feel no dynamics)."""
+    commands [N m] (ideal torque); 0 for velocity-controlled wheels (ideal or lagging: their
+    torques are inside the drives, not modelled)."""
     if c.actuator == ACTUATOR_DC:
         return gear_torque(i_r, w_r, c), gear_torque(i_l, w_l, c)
-    if c.actuator == ACTUATOR_VELOCITY:
+    if c.actuator == ACTUATOR_VELOCITY or c.actuator == ACTUATOR_VELOCITY_LAG:
         return 0.0, 0.0
     return saturate(u_r, c.u_max), saturate(u_l, c.u_max)
 
@@ -372,7 +241,9 @@ def plant_rates(s, u_r, u_l, c):
     ``i_j²``; 0 for the peaks (:func:`track_peaks` takes them after each step).
 
     With ideal velocity (:class:`IdealVelocity`) the pose moves at the commanded wheel
-    speeds and ``v, ω`` do not change (the engines set them to the command at each sample).
+    speeds and ``v, ω`` do not change (the engines set them to the command at each sample);
+    with :class:`ddmr.model.velocity_lag.VelocityLag` the wheels follow the command with a lag
+    (:func:`ddmr.model.velocity_lag.lag_rates`).
 
     Plain arithmetic on scalars (:func:`ddmr._vecmath.sincos` for the heading), so that
     the batch engine's loop over runs compiles to SIMD code.
@@ -381,6 +252,8 @@ def plant_rates(s, u_r, u_l, c):
         vk, wk = commanded_velocity(u_r, u_l, c)
         xk, yk, thk = pose_rates(s[THETA], vk, wk)
         return _velocity_rates(xk, yk, thk, vk)
+    if c.actuator == ACTUATOR_VELOCITY_LAG:
+        return lag_rates(s, u_r, u_l, c)
     w_r, w_l = wheel_speeds(s[V], s[OMEGA], c.R, c.L)
     tau_r, tau_l = wheel_drive_torques(s[I_R], s[I_L], u_r, u_l, c, w_r, w_l)
     v_dot, omega_dot = body_accelerations(s[V], s[OMEGA], tau_r - c.b * w_r, tau_l - c.b * w_l, c)
@@ -401,21 +274,13 @@ def plant_rates(s, u_r, u_l, c):
             dumped, tau_r * tau_r, tau_l * tau_l, s[I_R] * s[I_R], s[I_L] * s[I_L], 0.0, 0.0, 0.0, 0.0)
 
 
-def _generated(name: str, args: str, body: str, **names):
-    """A function of N_STATE-tuples written out entry by entry (straight-line code on scalars,
-    which vectorises), generated so that it follows :data:`KERNEL_STATE`."""
-    ns: dict = dict(names)
-    exec(f"def {name}({args}):\n    return ({body},)\n", ns)
-    return njit(inline="always", error_model="numpy")(ns[name])      # (not cached: no source file)
-
-
-_velocity_rates = _generated("_velocity_rates", "xk, yk, thk, vk", "xk, yk, thk, 0.0, 0.0, 0.0, 0.0, vk"
+_velocity_rates = state_function("_velocity_rates", "xk, yk, thk, vk", "xk, yk, thk, 0.0, 0.0, 0.0, 0.0, vk"
                              + ", 0.0" * (N_STATE - 8))
-_stage = _generated("_stage", "y, h, k", ", ".join(f"y[{j}] + h * k[{j}]" for j in range(N_STATE)))
-_scaled = _generated("_scaled", "a, k", ", ".join(f"a * k[{j}]" for j in range(N_STATE)))
-_tuple = _generated("_tuple", "s", ", ".join(f"s[{j}]" for j in range(N_STATE)))
+_stage = state_function("_stage", "y, h, k", ", ".join(f"y[{j}] + h * k[{j}]" for j in range(N_STATE)))
+_scaled = state_function("_scaled", "a, k", ", ".join(f"a * k[{j}]" for j in range(N_STATE)))
+_tuple = state_function("_tuple", "s", ", ".join(f"s[{j}]" for j in range(N_STATE)))
 _B1, _B2 = 1.0 / 6.0, 1.0 / 3.0
-_rk4_sum = _generated("_rk4_sum", "k1, k2, k3, k4", ", ".join(
+_rk4_sum = state_function("_rk4_sum", "k1, k2, k3, k4", ", ".join(
     f"_B1 * k1[{j}] + _B2 * k2[{j}] + _B2 * k3[{j}] + _B1 * k4[{j}]" for j in range(N_STATE)), _B1=_B1, _B2=_B2)
 
 

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ..model.params import Payload, _check
+from ..model.params import Payload, check_number
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
@@ -36,7 +36,7 @@ class MeasurementNoise:
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "theta_rad", "v_m_s", "omega_rad_s"):
-            _check(self, name, nonneg=True)
+            check_number(self, name, nonneg=True)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
             raise ValueError(f"`seed` must be an integer in [0, 2**32 - 1], got {self.seed!r}.")
 
@@ -131,15 +131,17 @@ class Disturbances:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"`{name}` must be finite and >= 0 [s], got {v!r}.")
 
-    def timing(self, period_s: float) -> tuple[int, np.ndarray]:
+    def timing(self, period_s: float, actuator_delay_s: float = 0.0) -> tuple[int, np.ndarray]:
         """The delays in control periods of ``period_s`` [s]: ``(whole actuation samples,
         [actuation fraction, whole measurement samples, measurement fraction])``, the
-        fractions in ``[0, 1)`` (one within 1e-9 of a whole number of periods is that number)."""
+        fractions in ``[0, 1)`` (one within 1e-9 of a whole number of periods is that number).
+        ``actuator_delay_s`` [s], the actuator's own transport delay
+        (``plant.actuator.transport_delay_s``), adds to the actuation delay."""
         def split(periods: float) -> tuple[int, float]:
             whole = math.floor(periods + 1e-9)
             frac = periods - whole
             return int(whole), (0.0 if frac < 1e-9 else frac)
-        a_whole, a_frac = split(self.delay_samples + self.delay_s / period_s)
+        a_whole, a_frac = split(self.delay_samples + (self.delay_s + actuator_delay_s) / period_s)
         m_whole, m_frac = split(self.measurement_delay_s / period_s)
         return a_whole, np.array([a_frac, float(m_whole), m_frac])
 

@@ -22,7 +22,7 @@ import os
 from pathlib import Path
 
 # what the engines call from Python with a controller's constants
-_ROOTS = {"engine": ("_run_kernel", "_run_segment"), "batch": ("_batch_kernel", "_lanes_kernel"),
+_ROOTS = {"loop": ("run_kernel", "run_segment"), "lanes": ("batch_kernel", "lanes_kernel"),
           "tracking": ("controller_init", "controller_eval")}
 
 
@@ -42,8 +42,8 @@ def _reach() -> dict:
     from numba.core.registry import CPUDispatcher
 
     from ..control import tracking
-    from . import batch, engine
-    modules = {"engine": engine, "batch": batch, "tracking": tracking}
+    from . import lanes, loop
+    modules = {"loop": loop, "lanes": lanes, "tracking": tracking}
     todo = [getattr(modules[m], n) for m, names in _ROOTS.items() for n in names]
     found: dict = {}
     while todo:
@@ -68,16 +68,16 @@ def kernels(cc) -> dict:
     (:func:`cache_dir`)."""
     from .._jit import ready
     from ..control.protocol import loop_of, tracking_of
-    from . import batch
+    from . import lanes
     ready()
     key = kernel_key(cc)
-    if key == kernel_key(batch._CC0):
+    if key == kernel_key(lanes.CC0):
         return _specialised()
     if key not in _COPIES:
         from .._jit import copies
         from .._layout import kind_leaves, strided_reader
-        reader = strided_reader(cc, batch.LANES, given=kind_leaves(cc), name="read_cc")
-        _COPIES[key] = copies(_specialised(), overrides={"_CC0": cc, "_read_cc": reader},
+        reader = strided_reader(cc, lanes.LANES, given=kind_leaves(cc), name="read_cc")
+        _COPIES[key] = copies(_specialised(), overrides={"CC0": cc, "read_cc": reader},
                               cache_dir=cache_dir(loop_of(cc.loop), tracking_of(cc.track)))
     return _COPIES[key]
 

@@ -7,7 +7,7 @@ kernel state in place), ``wheel_angles()`` (what encoders count, [rad]),
 ``set_robot(robot)`` (a payload landed), ``scale_velocities(f_v, f_ω)`` (one landed from
 rest) and ``slip_m()`` (its no-slip violation so far, [m]).
 
-The same sample as :func:`ddmr.sim.engine._run_segment` in sampled mode (measurement,
+The same sample as :func:`ddmr.sim.loop.run_segment` in sampled mode (measurement,
 the compiled controller, the delay queue, the log row), with the plant advanced by the
 backend's ``advance(state, u_R, u_L, period)`` over each hold interval. Encoders count
 the backend's own wheel angles (which differ from the reduced model's when the wheels
@@ -22,12 +22,12 @@ import numpy as np
 
 from ..control.tracking import N_CTRL_STATE, N_INFO
 from ..model.plant import N_MEASURED, N_STATE, OMEGA, V
-from .engine import _diverged, delayed_command, log_blowup, log_sample, measured_at
+from .sample import delayed_command, diverged, log_blowup, log_sample, measured_at
 
 
 def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn, cc, noise, cpr, delay,
                 log, controller_eval) -> int:
-    """Fill ``log`` as :func:`ddmr.sim.engine._run_kernel` does, with its sample's own
+    """Fill ``log`` as :func:`ddmr.sim.loop.run_kernel` does, with its sample's own
     functions (measurement, delay queue, log row), the plant stepped by ``backend``;
     returns the rows written (negative for a run that diverged)."""
     dxc, info, u = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2)
@@ -62,7 +62,7 @@ def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn
         except FloatingPointError:
             state[:] = math.nan
         z[:N_STATE] = state
-        if _diverged(z) or not math.isfinite(z[N_STATE]):
+        if diverged(z) or not math.isfinite(z[N_STATE]):
             log_blowup(log[k + 1], k + 1, period, z)
             return -(k + 2)
     return n_steps + 1

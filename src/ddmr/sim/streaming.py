@@ -56,7 +56,7 @@ N_ACC = _ACC["_total"]
 
 
 @jit_inline
-def _metrics_reset(acc, base, stride):
+def metrics_reset(acc, base, stride):
     for j in range(N_ACC):
         acc[base + j * stride] = 0.0
     acc[base + _A_LATE * stride] = -1.0
@@ -81,7 +81,7 @@ def _error_add(acc, base, stride, m, k, e, t, t_prev):
 
 
 @jit_inline
-def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, u_max,
+def metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, u_max,
                  limited, phase, late_after, capture):
     """Add logged sample ``k`` (time ``t`` [s], payload phase ``phase``: 0 before the first
     landing) to a run's running sums, the N_ACC values ``acc[base + j * stride]`` (rows
@@ -114,7 +114,7 @@ def _metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, u_m
 
 
 @jit_inline
-def _metrics_finish(acc, base, stride, n, period, dc, tot, tbase, tstride, landing, out):
+def metrics_finish(acc, base, stride, n, period, dc, tot, tbase, tstride, landing, out):
     """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none.
     ``tot[tbase + j * tstride]``: the run's totals at its last sample (:data:`TOTAL_LABELS`,
     taken over every integrator step: the peaks, RMS and energies are the plant's, not the
@@ -183,11 +183,11 @@ def series_metrics(n, period, e_x, e_y, e_th, pe, u_r, u_l, limited, dc, totals,
     (:data:`TOTAL_LABELS`); ``landing``: the control step of each payload phase
     (``landing[0] = 0``)."""
     acc = np.empty(N_ACC)
-    _metrics_reset(acc, 0, 1)
+    metrics_reset(acc, 0, 1)
     phase = 0
     for k in range(n):
         while phase + 1 < landing.shape[0] and k >= landing[phase + 1]:
             phase += 1
-        _metrics_add(acc, 0, 1, k, k * period, e_x[k], e_y[k], e_th[k], pe[k], u_r[k], u_l[k],
+        metrics_add(acc, 0, 1, k, k * period, e_x[k], e_y[k], e_th[k], pe[k], u_r[k], u_l[k],
                      u_max, limited[k], float(phase), late_after, capture)
-    _metrics_finish(acc, 0, 1, n, period, dc, totals, 0, 1, landing, out)
+    metrics_finish(acc, 0, 1, n, period, dc, totals, 0, 1, landing, out)

@@ -1,0 +1,106 @@
+"""What one run gives the kernels, for the single-run and the batch engine alike: the
+reference on its grid, the initial state, the payload phases and the landing jumps, the
+controller's constants; and the one check of a positive setting."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..control.tracking import N_CTRL_STATE, ControllerConsts, TrackingController
+from ..model.dynamics import inertia_matrix
+from ..model.plant import N_STATE, OMEGA, V, Plant, PlantConsts
+from ..trajectory.base import Trajectory
+from .disturbances import Disturbances
+from .kernels import kernels
+
+
+def check_positive(name, value):
+    """``ValueError`` naming ``name`` unless ``value`` is a finite number > 0 (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
+
+
+def reference_grid(trajectory: Trajectory, n_steps: int, substeps: int, h: float, continuous: bool):
+    """The reference where the controller needs it, and the row stride of one control period.
+
+    Continuous mode needs every half integrator step (the RK stages); sampled mode only the
+    sample instants. Both compute each time as ``index * (h/2)`` on the half-step grid, so
+    a sample instant gets the same float in either mode.
+    """
+    if continuous:
+        return trajectory.sample(np.arange(2 * n_steps * substeps + 1) * (h / 2.0)), 2 * substeps
+    return trajectory.sample((np.arange(n_steps + 1) * (2 * substeps)) * (h / 2.0)), 1
+
+
+class RunInputs(NamedTuple):
+    """What the kernel needs of one run besides the shared reference and timing."""
+
+    z0: np.ndarray            # (N_STATE + N_CTRL_STATE,) plant and controller state at t = 0
+    phases: np.ndarray        # (P, len(PlantConsts._fields)) plant constants of each payload phase
+    phase_steps: np.ndarray   # (P,) control step at which each phase starts
+    jumps: np.ndarray         # (P, 4) row-major J, (v, ω) -> J (v, ω) as each phase starts (a landing)
+    plants: list              # the Plant of each phase
+    pn: PlantConsts           # the controller's (nominal) model
+    cc: ControllerConsts
+    noise_std: np.ndarray     # (5,) measurement noise standard deviations
+    noise_seed: int
+
+
+def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dist: Disturbances,
+               payloads, initial_state, ref0, period: float) -> RunInputs:
+    """The per-run inputs of :func:`run_kernel`, for the single-run and the batch engine alike."""
+    phase_steps, plants, jumps = payload_phases(plant, payloads, period)
+    cc = controller.consts(nominal, limits=dist.limits, period_s=period)
+    z0 = np.zeros(N_STATE + N_CTRL_STATE)
+    if initial_state is not None:
+        z0[: plant.n_state] = initial_state
+    j = jumps[0]                    # a payload dropped at t = 0 onto a moving robot (as land())
+    z0[V], z0[OMEGA] = j[0] * z0[V] + j[1] * z0[OMEGA], j[2] * z0[V] + j[3] * z0[OMEGA]
+    # through the kernels: a user's loop must never reach a cached dispatcher (ddmr.sim.kernels)
+    kernels(cc)["controller_init"](z0[:N_STATE], ref0, cc, z0[N_STATE:])
+    noise = dist.noise
+    return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
+                     np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,
+                     nominal.consts(), cc,
+                     np.array(noise.std if noise is not None else (0.0,) * 5, dtype=float),
+                     noise.seed if noise is not None else 0)
+
+
+def payload_phases(plant: Plant, payloads, period: float):
+    """Control steps at which the plant changes, the plant from each on (in time order), and
+    the row-major 2 × 2 matrix ``J`` with ``(v⁺, ω⁺) = J (v⁻, ω⁻)`` as each starts: ``M'⁻¹ M``
+    for a payload landing from rest (the generalized momentum ``M (v, ω)`` conserved,
+    :class:`ddmr.model.Payload`; ``(M_v/M_v', M_ω/M_ω')`` on the diagonal when the centres of
+    mass stay on the x axis), the identity otherwise."""
+    eye = [1.0, 0.0, 0.0, 1.0]
+    steps, plants, jumps = [0], [plant], [eye]
+    lagging = plant.takes_wheel_speeds and not plant.is_velocity   # speed-held wheels: a landing changes nothing
+    for p in sorted(payloads, key=lambda p: p.time_s):
+        if p.mass_kg == 0.0:
+            continue
+        k = int(math.ceil(p.time_s / period - 1e-9))
+        before = plant
+        plant = plant.with_payload(p.mass_kg, p.offset_m, p.lateral_offset_m, p.inertia_kgm2)
+        jump = landing_jump(before, plant) if p.landing == "at_rest" and not lagging else eye
+        if k == steps[-1]:
+            plants[-1] = plant
+            a, b = jump, jumps[-1]          # the two landings one after the other: J_new J_old
+            jumps[-1] = [a[0] * b[0] + a[1] * b[2], a[0] * b[1] + a[1] * b[3],
+                         a[2] * b[0] + a[3] * b[2], a[2] * b[1] + a[3] * b[3]]
+        else:
+            steps.append(k)
+            plants.append(plant)
+            jumps.append(jump)
+    return steps, plants, jumps
+
+
+def landing_jump(before: Plant, after: Plant) -> list[float]:
+    """``M'⁻¹ M`` row-major (4,): the velocities after a landing from rest (momentum conserved)."""
+    m0, m1 = (inertia_matrix(p.robot, p.motor) for p in (before, after))
+    if m0[0][1] == 0.0 and m1[0][1] == 0.0:            # diagonal: the ratios, as they always were
+        return [m0[0][0] / m1[0][0], 0.0, 0.0, m0[1][1] / m1[1][1]]
+    j = np.linalg.solve(np.array(m1), np.array(m0))
+    return [float(j[0, 0]), float(j[0, 1]), float(j[1, 0]), float(j[1, 1])]
