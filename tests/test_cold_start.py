@@ -29,8 +29,8 @@ def test_a_run_that_loads_them_says_nothing(tmp_path, capsys, monkeypatch):
     capsys.readouterr()
     assert main(["run", str(scen), "--out", str(tmp_path / "b")]) == 0
     assert "compil" not in capsys.readouterr().err
-    from ddmr.sim import engine
-    assert not _jit.will_compile(engine._run_segment)
+    from ddmr.sim import loop
+    assert not _jit.will_compile(loop.run_segment)
 
 
 def test_the_library_alone_says_nothing(monkeypatch, capsys):

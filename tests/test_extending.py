@@ -20,7 +20,7 @@ from ddmr.analysis.metrics import run_metrics
 from ddmr.cli import main
 from ddmr.scenario import build, load_scenario
 from ddmr.sim.batch import METRIC_KEYS, MIN_LANE_RUNS, log_metrics, simulate_batch
-from ddmr.sim.engine import _LOG_LABELS
+from ddmr.sim.engine import LOG_LABELS
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "extending"
@@ -52,7 +52,7 @@ def _batch_reduction(spec, result):
     """The batch engine's own metric reduction on the single-run engine's full log."""
     totals = result.meta["totals"]        # (the running peaks and squared integrals: only their last row is read)
     log = np.column_stack([result[name] if name in result.signals else np.full_like(result.t_s, totals.get(name, 0.0))
-                           for name in _LOG_LABELS])
+                           for name in LOG_LABELS])
     out = np.full(len(METRIC_KEYS), np.nan)
     landing = np.array([0, *result.meta["landing_steps"]], dtype=np.int64)
     log_metrics(log, log.shape[0], spec.sim_kwargs["control_period_s"], spec.plant.is_dc,
@@ -160,7 +160,7 @@ from ddmr.scenario import build, load_scenario
 from ddmr.sim.kernels import kernels
 spec = build(load_scenario(sys.argv[1]))
 assert spec.simulate().ok
-hits = kernels(spec.controller.consts(spec.plant))["_run_segment"].stats.cache_hits
+hits = kernels(spec.controller.consts(spec.plant))["run_segment"].stats.cache_hits
 print(sum(hits.values()))
 """
 
@@ -204,9 +204,9 @@ def test_a_users_kernels_are_cached_per_version_of_their_file(tmp_path, monkeypa
 _PAPER_RUN = """
 import sys
 from ddmr.scenario import build, load_scenario
-from ddmr.sim import engine
+from ddmr.sim import loop
 ok = build(load_scenario(sys.argv[1])).simulate().ok
-print("ok" if ok else "failed", sum(engine._run_segment.stats.cache_hits.values()))
+print("ok" if ok else "failed", sum(loop.run_segment.stats.cache_hits.values()))
 """
 
 
@@ -215,8 +215,8 @@ def test_ddmrs_own_kernels_are_stamped_with_the_whole_package(tmp_path):
     # changed (an upgrade, an edit) would leave stale machine code: every ddmr kernel's stamp
     # is the hash of all of ddmr's source instead
     from ddmr._jit import source_hash
-    from ddmr.sim import batch, engine
-    for kernel in (engine._run_kernel, batch._lanes_kernel, batch.log_metrics):
+    from ddmr.sim import lanes, loop
+    for kernel in (loop.run_kernel, lanes.lanes_kernel, lanes.log_metrics):
         assert kernel._cache._impl.locator.get_source_stamp() == ("ddmr", source_hash())
     # the hash sees a change in any file that can hold compiled code, and nothing else
     for name in ("a.py", "sub/b.py"):
@@ -225,7 +225,7 @@ def test_ddmrs_own_kernels_are_stamped_with_the_whole_package(tmp_path):
     (tmp_path / "report.py").write_text("import json\n")
     before = source_hash(tmp_path)
     (tmp_path / "notes.txt").write_text("not source")
-    (tmp_path / "report.py").write_text("import json  # no compiled code here\n")
+    (tmp_path / "report.py").write_text("import json  # no compiled code here, though numba and _jit are named\n")
     assert source_hash(tmp_path) == before
     (tmp_path / "sub" / "b.py").write_text("from .._jit import jit_inline\nx = 2\n")
     assert source_hash(tmp_path) != before

@@ -116,7 +116,7 @@ def test_a_sys_exit_in_user_code_is_never_the_commands_exit(capsys, monkeypatch)
 
     def exits(args):
         sys.exit(0)
-    monkeypatch.setattr(cli, "_cmd_validate", exits)
+    monkeypatch.setattr(cli.validate, "cmd_validate", exits)
     assert main(["validate", str(SCENARIO)]) == 2
     _, err = capsys.readouterr()
     assert err == "ddmr: error: user code called sys.exit(0) while ddmr ran; nothing was written\n"

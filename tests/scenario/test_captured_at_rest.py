@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 
-from ddmr.analysis.sweep_report import _summary, path_end_times, summary_table
+from ddmr.analysis.sweep_report import controller_summary, path_end_times, summary_table
 from ddmr.scenario import validate_data
 from ddmr.scenario.checks import outcome_warnings, path_end_s
 from ddmr.sim.batch import METRIC_KEYS
@@ -48,9 +48,9 @@ def _per_run(capture):
 
 def test_a_sweep_counts_only_captures_while_tracking():
     m = _per_run([1.0, 39.8, np.nan, 0.0])
-    s = _summary(m, np.full(4, 38.2))
+    s = controller_summary(m, np.full(4, 38.2))
     assert s["captured_fraction"] == 0.5 and s["captured_at_rest_fraction"] == 0.25
-    s = _summary(m)                                                      # no path end: every capture counts
+    s = controller_summary(m)                                                      # no path end: every capture counts
     assert s["captured_fraction"] == 0.75 and s["captured_at_rest_fraction"] == 0.0
 
 
@@ -68,7 +68,7 @@ def test_path_end_times_follow_a_drawn_speed():
 
 
 def test_the_summary_table_lines_up_with_long_loop_names():
-    s = _summary(_per_run([1.0, 2.0]))
+    s = controller_summary(_per_run([1.0, 2.0]))
     text = summary_table({"pid": s, "computed_torque": s, "/a/long/path/my_loop.py:MyLoop": s})
     lines = text.splitlines()
     assert len(lines) == 4 and len({len(line) for line in lines}) == 1     # every row as wide as the header

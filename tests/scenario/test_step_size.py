@@ -15,9 +15,10 @@ import pytest
 from ddmr.model.params import MotorParams, Payload, RobotParams
 from ddmr.model.plant import DCMotors, IdealTorque, Plant, plant_derivative
 from ddmr.scenario import ScenarioError, build, validate_data
-from ddmr.scenario.checks import (STEP_TOLERANCE, Mode, _blocks, largest_step_s, plant_jacobian, plant_modes,
+from ddmr.scenario.checks import (STEP_TOLERANCE, Mode, largest_step_s, plant_jacobian, plant_modes,
                                   plant_phases,
                                   stability_function, step_error, substeps_needed)
+from ddmr.scenario.checks.step import _blocks
 from ddmr.sim.engine import replay
 
 USER_ROBOT = RobotParams(chassis_mass_kg=3.0, wheel_radius_m=0.05, half_track_m=0.15)

@@ -92,7 +92,7 @@ def _counting(monkeypatch, calls):
         return real(sweep)
 
     monkeypatch.setattr(spec, "draw_columns", counted)
-    monkeypatch.setattr(sweep_report, "draw_columns", counted)
+    monkeypatch.setattr(sweep_report.store, "draw_columns", counted)
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +125,7 @@ def test_draws_are_made_once_and_tables_streamed_in_blocks(swept, tmp_path, monk
     (d / "runs.csv").unlink()
     calls = []
     _counting(monkeypatch, calls)
-    monkeypatch.setattr(sweep_report, "_CSV_BLOCK", 4)   # blocks that straddle the chunks
+    monkeypatch.setattr(sweep_report.summary, "_CSV_BLOCK", 4)   # blocks that straddle the chunks
     assert main(["sweep", "--resume", str(d)]) == 0
     assert calls == [6]
     whole = (done / "runs.csv").read_bytes()
@@ -158,9 +158,9 @@ def test_the_envelope_reads_an_evenly_spaced_subset(opened, monkeypatch):
                                       {k: c.take(0, opened.n) for k, c in opened.columns.items()})
     np.testing.assert_array_equal(tr, full["position_error_trace"][pick])
     assert sweep_report.envelope_runs(opened.n, opened) == 6
-    monkeypatch.setattr(sweep_report, "ENVELOPE_RUNS", 3)
+    monkeypatch.setattr(sweep_report.assembly, "ENVELOPE_RUNS", 3)
     assert sweep_report.envelope_runs(opened.n, opened) == 3
-    monkeypatch.setattr(sweep_report, "ENVELOPE_VALUES", 21 * 2)  # long traces: fewer runs
+    monkeypatch.setattr(sweep_report.assembly, "ENVELOPE_VALUES", 21 * 2)  # long traces: fewer runs
     assert sweep_report.envelope_runs(opened.n, opened) == 2
 
 
@@ -258,7 +258,7 @@ def test_the_runs_the_check_built_are_simulated_not_built_again(tmp_path, monkey
     for how in ("here", "workers", "rebuilt"):
         with monkeypatch.context() as mp:
             if how != "rebuilt":
-                mp.setattr(sweep_report, "build_runs", built_again)
+                mp.setattr(sweep_report.simulate, "build_runs", built_again)
             if how == "workers":
                 mp.setattr(run, "PARALLEL_CHECKS", 2)
                 mp.setattr(run.os, "cpu_count", lambda: 2)

@@ -9,8 +9,8 @@ import math
 import numpy as np
 
 
-def _esc(s) -> str:
-    from .report import _esc as esc
+def escape_html(s) -> str:
+    from .report import escape_html as esc
     return esc(str(s))
 
 
@@ -22,12 +22,12 @@ def build(doc: dict, held: dict) -> str:
     loop = doc["loop"]
     title = f"ddmr tune: controller.{loop} over {doc['robustness_runs']} robustness runs"
     done = [t for t in doc["trials"] if t["state"] == "complete"]
-    parts = [f"<h1>{_esc(title)}</h1>",
-             f"<p class='meta'>scenario {_esc(doc['scenario'])} · sweep {_esc(doc['sweep'])} · sampler "
-             f"{_esc(doc['sampler'] if len(doc['objectives']) == 1 else 'NSGA-II')} (seed {doc['seed']}) · "
-             f"{doc['trials_complete']} trials completed, {doc['trials_pruned']} pruned ({_esc(doc['pruning'])}) · "
+    parts = [f"<h1>{escape_html(title)}</h1>",
+             f"<p class='meta'>scenario {escape_html(doc['scenario'])} · sweep {escape_html(doc['sweep'])} · sampler "
+             f"{escape_html(doc['sampler'] if len(doc['objectives']) == 1 else 'NSGA-II')} (seed {doc['seed']}) · "
+             f"{doc['trials_complete']} trials completed, {doc['trials_pruned']} pruned ({escape_html(doc['pruning'])}) · "
              f"{doc['wall_time_s']:.1f} s this session</p>", "<h2>Gains</h2>", _gains_table(doc),
-             *[f"<p class='note'>{_esc(line)}</p>" for line in doc.get("not_tuned", [])],
+             *[f"<p class='note'>{escape_html(line)}</p>" for line in doc.get("not_tuned", [])],
              *([f"<p class='meta'>{doc['trials_invalid']} of the pruned trials had a filter shorter than the control "
                 "period (a scenario ddmr run refuses): pruned before they were simulated</p>"]
                if doc.get("trials_invalid") else []),
@@ -73,7 +73,7 @@ def _g(v) -> str:
 
 
 def _gains_table(doc: dict) -> str:
-    rows = "".join(f"<tr><td>{_esc(k['key'])}</td><td class='num'>{_g(doc['start'][k['key']])}</td>"
+    rows = "".join(f"<tr><td>{escape_html(k['key'])}</td><td class='num'>{_g(doc['start'][k['key']])}</td>"
                    f"<td class='num'>{_g(doc['best'][k['key']])}</td><td class='num'>{_g(k['low'])} – {_g(k['high'])}"
                    f"{' (log)' if k['log'] else ''}</td></tr>" for k in doc["knobs"])
     return ("<table><tr><th>gain</th><th>start</th><th>tuned</th><th>searched</th></tr>" + rows + "</table>")
@@ -84,7 +84,7 @@ def _held_table(doc: dict) -> str:
     keys = [("p95_error_m", "p95 max error after the window start [m]"), ("mean_saturated", "mean saturated fraction"),
             ("mean_chatter", "mean chatter (TV / TV_chatter, at most 1)"), ("diverged_fraction", "diverged fraction"),
             ("mean_energy_j", "mean electrical energy [J]"), ("objective", "objective J [m]")]
-    rows = "".join(f"<tr><td>{_esc(label)}</td><td class='num'>{_g(h['start'][k])}</td>"
+    rows = "".join(f"<tr><td>{escape_html(label)}</td><td class='num'>{_g(h['start'][k])}</td>"
                    f"<td class='num'>{_g(h['tuned'][k])}</td></tr>" for k, label in keys)
     return (f"<p class='meta'>{h['runs']} fresh draws (seed {h['seed']}) of the sweep's distributions</p>"
             "<table><tr><th></th><th>starting gains</th><th>tuned gains</th></tr>" + rows + "</table>")

@@ -9,10 +9,12 @@ from typing import Any
 from ..control.tracking import TrackingController
 from ..model.params import MotorParams, RobotParams, SupplyParams
 from ..model.plant import DCMotors, IdealTorque, IdealVelocity, Plant
+from ..model.velocity_lag import VelocityLag
 from ..sim.disturbances import Disturbances
 from ..sim.windows import MetricSettings
 from ..trajectory import Circle, FigureEight, Line, SineThenLine
-from .checks import MAX_SUBSTEPS, auto_substeps_problem, step_modes, substeps_needed, substeps_problem
+from .checks.step import MAX_SUBSTEPS, auto_substeps_problem, step_modes, substeps_needed, substeps_problem
+from .errors import ScenarioError
 from .model import Scenario, auto_duration_s
 
 
@@ -40,7 +42,6 @@ class RunSpec:
 
 def _guard(key: str, make):
     """Run ``make()``; a domain ValueError/TypeError becomes a ScenarioError naming ``key``."""
-    from .load import ScenarioError
     try:
         return make()
     except (ValueError, TypeError, ArithmeticError) as exc:
@@ -114,6 +115,11 @@ def build(s: Scenario) -> RunSpec:
             return Plant(robot=r, actuator=DCMotors(motor=m, supply=supply))
         if s.actuator.kind == "velocity":
             return Plant(robot=r, actuator=IdealVelocity())
+        if s.actuator.kind == "velocity_lag":
+            a = s.actuator
+            return Plant(robot=r, actuator=VelocityLag(
+                tau_s=a.tau_s, transport_delay_s=a.transport_delay_s,
+                max_wheel_accel_rad_s2=math.inf if a.max_wheel_accel_rad_s2 is None else a.max_wheel_accel_rad_s2))
         return Plant(robot=r, actuator=IdealTorque(torque_limit_nm=s.actuator.torque_limit_nm))
 
     nominal, real = plant_of(robot, motor), plant_of(real_robot, real_motor)
@@ -121,10 +127,11 @@ def build(s: Scenario) -> RunSpec:
         kinematic=s.controller.tracking_class(**s.controller.tracking_section().model_dump()),
         velocity=_velocity_loop(s.controller)))
     _guard(f"controller.{s.controller.loop_class.name}", lambda: controller.consts(nominal))
-    if not s.controller.loop_class.builtin:     # a user's law: compiled and run on one sample, as the engine will
+    user = "velocity_loop" if not s.controller.loop_class.builtin else \
+        "tracking" if not s.controller.tracking_class.builtin else None
+    if user is not None:            # a user's law: compiled and run on one sample, as the engine will
         from ..control.user import check_law
-        _guard("controller.velocity_loop", lambda: check_law(controller, nominal,
-                                                             period_s=s.simulation.control_period_s))
+        _guard(f"controller.{user}", lambda: check_law(controller, nominal, period_s=s.simulation.control_period_s))
     trajectory = _guard("trajectory", lambda: _trajectory(s.trajectory))
     dist = s.disturbances.runtime(s.simulation.seed)
     sim = s.simulation
@@ -136,7 +143,6 @@ def build(s: Scenario) -> RunSpec:
     duration = sim.duration_s
     if duration == "auto":          # validation resolves it; a model built without validation may not be
         if trajectory.end_time_s is None:
-            from .load import ScenarioError
             raise ScenarioError(['simulation.duration_s: "auto" needs a trajectory that ends (kind = "waypoints")'])
         duration = auto_duration_s(trajectory.end_time_s, [p.time_s for p in dist.payloads if p.mass_kg > 0])[0]
     substeps, problems = _substeps(s, real, controller, trajectory, duration, dist)
@@ -161,13 +167,11 @@ def build(s: Scenario) -> RunSpec:
         problems.append(f"controller.tracking: {law.name!r} plans in Python between the compiled segments and "
                         "cannot drive a MuJoCo plant: set plant.model = \"reduced\" or choose another tracking law")
     if problems:
-        from .load import ScenarioError
         raise ScenarioError(problems)
     backend = _guard("plant", s.plant.settings)
     if backend is not None:
         period, step = sim.control_period_s, backend.timestep_s
         if abs(period / step - round(period / step)) > 1e-9 * (period / step):
-            from .load import ScenarioError
             raise ScenarioError([f"plant.timestep_s: {step:g} s does not divide simulation.control_period_s "
                                  f"= {period:g} s into whole MuJoCo steps"])
     return RunSpec(real, nominal, controller, trajectory, dist, kwargs,

@@ -37,7 +37,7 @@ def _bounds(metadata) -> str:
     return "".join(f" {op} {v}" if i == 0 else f", {op} {v}" for i, (op, v) in enumerate(b for b in (low, high) if b))
 
 
-def _type_name(annotation, metadata=()) -> str:
+def type_name(annotation, metadata=()) -> str:
     """The type of a key in words: ``float > 0``, ``int 1 to 10000 or "auto"``, ``float or
     unset``, the strings of a Literal."""
     args = typing.get_args(annotation)
@@ -50,9 +50,9 @@ def _type_name(annotation, metadata=()) -> str:
             if a is type(None):
                 parts.append("unset")
             elif typing.get_origin(a) is typing.Annotated:
-                parts.append(_type_name(typing.get_args(a)[0], a.__metadata__))
+                parts.append(type_name(typing.get_args(a)[0], a.__metadata__))
             else:
-                parts.append(_type_name(a))
+                parts.append(type_name(a))
         return " or ".join(parts)
     if annotation in (float, int):
         return annotation.__name__ + _bounds(metadata)
@@ -72,7 +72,7 @@ def _type_name(annotation, metadata=()) -> str:
     return text.split(",")[0].rstrip("]")
 
 
-def _default(field) -> str:
+def default_text(field) -> str:
     if field.default is PydanticUndefined and field.default_factory is None:
         return "required"
     value = field.default if field.default_factory is None else field.default_factory()
@@ -106,7 +106,7 @@ def _section(model: type[BaseModel], prefix: str, out: list[str]) -> None:
         if sub is not None:
             subs.append((name, sub))
             continue
-        rows.append(f"| `{name}` | {_type_name(field.annotation, field.metadata)} | {_default(field)} | "
+        rows.append(f"| `{name}` | {type_name(field.annotation, field.metadata)} | {default_text(field)} | "
                     f"{(field.description or '').replace('|', '/')} |")
     level = "##" if "." not in prefix.strip("[]") else "###"
     doc = (model.__doc__ or "").strip().splitlines()[0] if model.__doc__ else ""
@@ -131,7 +131,7 @@ def markdown() -> str:
     out += ["### top level", "", "| key | type | default | meaning [unit] |", "|---|---|---|---|"]
     for n in top:
         f = Scenario.model_fields[n]
-        out.append(f"| `{n}` | {_type_name(f.annotation, f.metadata)} | {_default(f)} | {f.description or ''} |")
+        out.append(f"| `{n}` | {type_name(f.annotation, f.metadata)} | {default_text(f)} | {f.description or ''} |")
     out.append("")
     for name, field in Scenario.model_fields.items():
         if name == "trajectory":

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from ..scenario.docs import _default, _type_name
+from ..scenario.docs import default_text, type_name
 from ..scenario.keys import EXAMPLES
 from . import budget
 from .check import SWEEP_MARKERS
@@ -17,7 +17,7 @@ from .run import (BATCH_SHARED, BUILT_RUN_BYTES, KEEP_BUILT_RUNS, MAX_CHECK_WORK
 from .spec import DISTRIBUTIONS, FORBIDDEN_KEYS, Sweep
 
 
-# types _type_name cannot spell from the annotation
+# types type_name cannot spell from the annotation
 _TYPES = {(Sweep, "controllers"): "list of loop names (pid, smc, sta, computed_torque, none) or FILE.py:CLASS", (Sweep, "parameters"): "table: KEY = distribution",
           (DISTRIBUTIONS["fixed"], "value"): "any"}
 
@@ -27,8 +27,8 @@ def _table(model, skip=()) -> list[str]:
     for name, field in model.model_fields.items():
         if name in skip:
             continue
-        default = _default(field).replace("'", '"')
-        rows.append(f"| `{name}` | {_TYPES.get((model, name)) or _type_name(field.annotation)} | {default} | "
+        default = default_text(field).replace("'", '"')
+        rows.append(f"| `{name}` | {_TYPES.get((model, name)) or type_name(field.annotation)} | {default} | "
                     f"{(field.description or '').replace('|', '/')} |")
     return rows
 

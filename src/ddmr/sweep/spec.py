@@ -36,7 +36,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
 from ..scenario.keys import EXAMPLES, KeyPathError, format_key, parse_key, set_key
-from ..scenario.load import ScenarioError, _describe, read_toml
+from ..scenario.load import ScenarioError, read_toml
+from ..scenario.load import describe_error as describe_scenario_error
 
 Num = Annotated[float, Strict()]
 CONTROLLERS = ("pid", "smc")
@@ -214,7 +215,7 @@ def describe_error(err: dict) -> str:
         return text
     if err["type"] == "value_error" and loc == ():
         return err["msg"].removeprefix("Value error, ")
-    text = _describe(err)
+    text = describe_scenario_error(err)
     return text.replace("`ddmr schema` lists every key", "docs/sweeps.md lists every key") \
         if err["type"] == "extra_forbidden" else text
 

@@ -100,5 +100,5 @@ class Trajectory(abc.ABC):
         return out
 
 
-def _const(value, like):
+def constant_like(value, like):
     return np.full_like(like, value, dtype=float)

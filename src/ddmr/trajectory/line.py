@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .base import FlatOutputs, Trajectory, _const
+from .base import FlatOutputs, Trajectory, constant_like
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -36,4 +36,4 @@ class Line(Trajectory):
         v = self.speed_m_s
         zero = np.zeros_like(t)
         return FlatOutputs(self.x0_m + v * c * t, self.y0_m + v * s * t,
-                           _const(v * c, t), _const(v * s, t), zero, zero, zero, zero)
+                           constant_like(v * c, t), constant_like(v * s, t), zero, zero, zero, zero)

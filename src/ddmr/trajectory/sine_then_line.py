@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .base import FlatOutputs, Trajectory, _const
+from .base import FlatOutputs, Trajectory, constant_like
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -47,6 +47,6 @@ class SineThenLine(Trajectory):
         zero = np.zeros_like(t)
         return FlatOutputs(
             x=c * t, y=np.where(on_sine, a * s, 0.0),
-            dx=_const(c, t), dy=np.where(on_sine, a * co, 0.0),
+            dx=constant_like(c, t), dy=np.where(on_sine, a * co, 0.0),
             ddx=zero, ddy=np.where(on_sine, -a * s, 0.0),
             dddx=zero, dddy=np.where(on_sine, -a * co, 0.0))

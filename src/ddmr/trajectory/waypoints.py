@@ -59,29 +59,14 @@ import numpy as np
 from scipy.special import fresnel
 
 from .base import FlatOutputs, Trajectory
+from .waypoint_csv import X_NAMES, Y_NAMES, parse_waypoint_csv  # noqa: F401  (re-exported)
+from .waypoint_geometry import REVERSAL_RAD, clothoid_cut  # noqa: F401  (re-exported)
+from .waypoint_geometry import ARC, CLOTHOID_IN, CLOTHOID_OUT, path_pieces
+from .waypoint_profile import SMOOTH_STEP_PEAK  # noqa: F401  (re-exported)
+from .waypoint_profile import evaluate_phases, speed_profile
 
-#: Corners that turn back by more than ``π − REVERSAL_RAD`` are sharp (the reference stops).
-REVERSAL_RAD = 1e-9
-#: The smooth step's peak acceleration over its mean: the profile is planned with
-#: ``max_acceleration_m_s2 / SMOOTH_STEP_PEAK``.
-SMOOTH_STEP_PEAK = 1.5
 #: The corner shapes (module docstring).
 CORNERS = ("clothoid", "arc", "turn_in_place")
-_LINE, _ARC, _CLOTHOID_IN, _CLOTHOID_OUT = 0, 1, 2, 3
-
-
-def clothoid_cut(turn_rad: float) -> float:
-    """How far a symmetric clothoid pair of smallest radius 1 m that turns by ``turn_rad``
-    starts before the corner's vertex [m] (scale by the radius): ``√(π|Δ|) (C(u) + S(u)
-    tan(|Δ|/2))``, ``u = √(|Δ|/π)``.
-
-    >>> round(clothoid_cut(math.pi / 2), 6)               # a right angle: 1.870096 r
-    1.870096
-    """
-    a = abs(turn_rad)
-    scale = math.sqrt(math.pi * a)
-    s_u, c_u = fresnel(math.sqrt(a / math.pi))
-    return scale * (float(c_u) + float(s_u) * math.tan(0.5 * a))
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
@@ -160,8 +145,8 @@ class Waypoints(Trajectory):
         pts.setflags(write=False)
         object.__setattr__(self, "points_m", pts)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):    # checked below
-            geometry = _geometry(pts, float(r), self.corners)
-            profile = _profile(geometry, self.speed_m_s, self.max_acceleration_m_s2,
+            geometry = path_pieces(pts, float(r), self.corners)
+            profile = speed_profile(geometry, self.speed_m_s, self.max_acceleration_m_s2,
                                self.max_lateral_acceleration_m_s2, self.max_yaw_rate_rad_s,
                                self.max_yaw_acceleration_rad_s2)
         object.__setattr__(self, "_pieces", geometry)
@@ -231,7 +216,7 @@ class Waypoints(Trajectory):
     def arc_length(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``s`` [m] and its time derivatives ``v, v̇, v̈`` at times ``t_s`` [s]."""
         p = self._profile
-        return _evaluate(p.t0, p.dur, p.s0, p.va, p.vb, p.s_end, np.asarray(t_s, dtype=float))
+        return evaluate_phases(p.t0, p.dur, p.s0, p.va, p.vb, p.s_end, np.asarray(t_s, dtype=float))
 
     def _frame(self, s):
         """Position, unit tangent, signed curvature and its arc-length derivative at arc
@@ -240,7 +225,7 @@ class Waypoints(Trajectory):
         k = np.clip(np.searchsorted(g.s0, s, side="right") - 1, 0, g.s0.size - 1)
         ds = s - g.s0[k]
         kind = g.kind[k]
-        arc = kind == _ARC
+        arc = kind == ARC
         rad = np.where(g.radius[k] > 0, g.radius[k], 1.0)
         sign = g.sign[k]
         # line
@@ -258,7 +243,7 @@ class Waypoints(Trajectory):
         ty = np.where(arc, sign * cphi, ty)
         kappa = np.where(arc, sign / rad, kappa)
         # clothoids: in from (ax, ay) at heading phi0; out measured back from its end (cx, cy)
-        c_in, c_out = kind == _CLOTHOID_IN, kind == _CLOTHOID_OUT
+        c_in, c_out = kind == CLOTHOID_IN, kind == CLOTHOID_OUT
         if np.any(c_in | c_out):
             length = g.s1[k] - g.s0[k]
             rl = rad * np.where(length > 0, length, 1.0)               # r L_c
@@ -322,7 +307,7 @@ class Waypoints(Trajectory):
             if not np.any(inside):
                 continue
             sign = math.copysign(1.0, p.turn_angle[k])
-            angle, rate, acc, _ = _evaluate(yaw.t0, yaw.dur, yaw.s0, yaw.va, yaw.vb, yaw.s_end, t[inside] - t0)
+            angle, rate, acc, _ = evaluate_phases(yaw.t0, yaw.dur, yaw.s0, yaw.va, yaw.vb, yaw.s_end, t[inside] - t0)
             heading = p.turn_from[k] + sign * angle
             out[inside, 2] = np.arctan2(np.sin(heading), np.cos(heading))
             out[inside, 3] = 0.0
@@ -330,279 +315,3 @@ class Waypoints(Trajectory):
             out[inside, 5] = 0.0
             out[inside, 6] = sign * acc
         return out
-
-
-# ---------------------------------------------------------------------- geometry
-
-@dataclasses.dataclass(frozen=True)
-class _Pieces:
-    """The path as lines, arcs and clothoids, in arc-length order (arrays, one entry per piece)."""
-
-    s0: np.ndarray            # arc length where the piece starts [m]
-    s1: np.ndarray            # ... and ends
-    kind: np.ndarray          # _LINE, _ARC, _CLOTHOID_IN, _CLOTHOID_OUT
-    radius: np.ndarray        # 0 for a line; an arc's radius, a clothoid's smallest
-    ax: np.ndarray            # a line's (a clothoid in's) start point and unit direction
-    ay: np.ndarray
-    ux: np.ndarray
-    uy: np.ndarray
-    cx: np.ndarray            # an arc's centre (a clothoid out's end point), start angle
-    cy: np.ndarray            # (a clothoid's heading at its straight end), turning sense (+1 left)
-    phi0: np.ndarray
-    sign: np.ndarray
-    stop: np.ndarray          # True where a sharp corner (a stop) comes before the piece
-    stop_turn: np.ndarray     # ... and by how much the heading turns there [rad]
-    corner_radius: np.ndarray
-    last_heading: float
-
-
-def _geometry(pts: np.ndarray, radius: float, corners: str = "arc") -> _Pieces:
-    d = np.diff(pts, axis=0)
-    legs = np.hypot(d[:, 0], d[:, 1])
-    u = d / legs[:, None]
-    heading = np.arctan2(u[:, 1], u[:, 0])
-    n = pts.shape[0]
-    turn = np.array([math.remainder(heading[k] - heading[k - 1], 2 * math.pi) for k in range(1, n - 1)])
-    radii = np.zeros(n - 2)
-    cut = np.zeros(n)                          # how much each corner cuts off its two legs
-    for k in range(1, n - 1):
-        a = abs(turn[k - 1])
-        if a == 0.0 or a > math.pi - REVERSAL_RAD or corners == "turn_in_place":
-            continue                           # straight on (no blend), a reversal or turn in place (sharp)
-        per_radius = clothoid_cut(a) if corners == "clothoid" else math.tan(0.5 * a)
-        r = min(radius, 0.5 * min(legs[k - 1], legs[k]) / per_radius)
-        radii[k - 1] = r
-        cut[k] = r * per_radius
-    rows = []      # (stop, stop_turn, kind, length, radius, ax, ay, ux, uy, cx, cy, phi0, sign)
-    stop, stop_turn = False, 0.0
-    for i in range(n - 1):
-        start = pts[i] + cut[i] * u[i]
-        length = max(0.0, legs[i] - cut[i] - cut[i + 1])
-        rows.append((stop, stop_turn, _LINE, length, 0.0, start[0], start[1], u[i, 0], u[i, 1], 0.0, 0.0, 0.0, 0.0))
-        if i == n - 2:
-            break
-        r, sign = radii[i], math.copysign(1.0, turn[i])
-        if r > 0 and corners == "arc":
-            a0 = pts[i + 1] - cut[i + 1] * u[i]                   # where the arc leaves the leg
-            centre = a0 + sign * r * np.array([-u[i, 1], u[i, 0]])
-            phi0 = math.atan2(a0[1] - centre[1], a0[0] - centre[0])
-            rows.append((False, 0.0, _ARC, r * abs(turn[i]), r, 0.0, 0.0, 0.0, 0.0, centre[0], centre[1], phi0, sign))
-        elif r > 0:                        # two clothoids of r |Δ| each, turning |Δ|/2 each
-            a0 = pts[i + 1] - cut[i + 1] * u[i]
-            a1 = pts[i + 1] + cut[i + 1] * u[i + 1]
-            half = r * abs(turn[i])
-            rows.append((False, 0.0, _CLOTHOID_IN, half, r, a0[0], a0[1], 0.0, 0.0, 0.0, 0.0, heading[i], sign))
-            rows.append((False, 0.0, _CLOTHOID_OUT, half, r, 0.0, 0.0, 0.0, 0.0, a1[0], a1[1], heading[i + 1], sign))
-        stop = r == 0 and turn[i] != 0.0
-        stop_turn = float(turn[i]) if stop else 0.0
-    table = np.array(rows, dtype=float)
-    s1 = np.cumsum(table[:, 3])
-    s0 = np.concatenate([[0.0], s1[:-1]])       # exactly the previous piece's end
-    return _Pieces(s0, s1, table[:, 2].astype(int), *table[:, 4:].T, stop=table[:, 0] > 0,
-                   stop_turn=table[:, 1], corner_radius=radii, last_heading=float(heading[-1]))
-
-
-# ---------------------------------------------------------------------- speed profile
-
-@dataclasses.dataclass(frozen=True)
-class _Phases:
-    """Phases of a rest-to-rest time law: from ``t0`` for ``dur`` seconds, the rate goes from
-    ``va`` to ``vb`` (a smooth step; constant where equal), over ``ds`` from ``s0``."""
-
-    t0: np.ndarray
-    dur: np.ndarray
-    s0: np.ndarray
-    ds: np.ndarray
-    va: np.ndarray
-    vb: np.ndarray
-    s_end: float
-
-
-@dataclasses.dataclass(frozen=True)
-class _Profile(_Phases):
-    """The speed profile along the path, with a pause at each sharp corner for a turn on the
-    spot: from ``turn_t0`` for ``turn_dur`` seconds the heading turns by ``turn_angle`` from
-    ``turn_from``, as ``turn_phases`` (the turned angle's time law) say."""
-
-    turn_t0: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
-    turn_dur: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
-    turn_from: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
-    turn_angle: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
-    turn_phases: tuple = ()
-    turn_first: tuple = ()                 # the index of the first phase after each turn
-
-
-def _evaluate(t0, dur, s0, va, vb, s_end, t):
-    """The time law of phases at times ``t``: the distance and its first three derivatives
-    (at rest before the first phase, between phases that leave a pause, after the last)."""
-    j = np.clip(np.searchsorted(t0, t, side="right") - 1, 0, t0.size - 1)
-    d = dur[j]
-    u = np.clip((t - t0[j]) / d, 0.0, 1.0)
-    a0, dv = va[j], vb[j] - va[j]
-    s = s0[j] + d * (a0 * u + dv * (u ** 3 - 0.5 * u ** 4))
-    v = a0 + dv * u * u * (3.0 - 2.0 * u)
-    a = dv * 6.0 * u * (1.0 - u) / d
-    jerk = dv * (6.0 - 12.0 * u) / d / d
-    paused = (t > t0[j] + d) | (t < t0[j])                  # a pause (a turn on the spot), or not begun
-    a, jerk = np.where(paused, 0.0, a), np.where(paused, 0.0, jerk)
-    before, after = t < t0[0], t >= t0[-1] + dur[-1]
-    still = before | after
-    s = np.where(before, 0.0, np.where(after, s_end, s))
-    v, a, jerk = (np.where(still, 0.0, x) for x in (v, a, jerk))
-    return s, v, a, jerk
-
-
-def _segment_phases(lo, hi, w_lo, w_hi, top, a):
-    """(s0, s1, va, vb) of one segment ``[lo, hi]`` with speed limit ``√top``, ``v²`` at its
-    ends ``w_lo, w_hi``, accelerating at most ``a`` (a ramp, a cruise, a ramp)."""
-    rise_end = min(hi, lo + (top - w_lo) / (2 * a))
-    fall_start = max(lo, hi - (top - w_hi) / (2 * a))
-    if rise_end <= fall_start:
-        knots = [(lo, w_lo), (rise_end, top), (fall_start, top), (hi, w_hi)]
-    else:                                              # no cruise: up to a peak and down
-        peak = min(hi, max(lo, 0.25 * (w_hi - w_lo) / a + 0.5 * (lo + hi)))
-        knots = [(lo, w_lo), (peak, min(top, w_lo + 2 * a * (peak - lo))), (hi, w_hi)]
-    return [(s_a, s_b, math.sqrt(max(w_a, 0.0)), math.sqrt(max(w_b, 0.0)))
-            for (s_a, w_a), (s_b, w_b) in zip(knots[:-1], knots[1:]) if s_b > s_a]
-
-
-def _phases(phases) -> _Phases:
-    s0, s1, va, vb = (np.array(c, dtype=float) for c in zip(*phases))
-    ds = s1 - s0
-    dur = 2.0 * ds / (va + vb)                         # a smooth step covers the mean speed times T
-    t0 = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
-    return _Phases(t0, dur, s0, ds, va, vb, float(s1[-1]))
-
-
-def _yaw_profile(angle: float, rate: float, acceleration: float) -> _Phases:
-    """Rest-to-rest turn by ``|angle|`` [rad] at most ``rate`` [rad/s], ``|ω̇| <= acceleration``."""
-    return _phases(_segment_phases(0.0, abs(angle), 0.0, 0.0, rate * rate, acceleration / SMOOTH_STEP_PEAK))
-
-
-def _profile(g: _Pieces, speed: float, a_max: float, a_lat: float, yaw_rate: float = 1.0,
-             yaw_acceleration: float = 2.0) -> _Profile:
-    # speed limit per piece; neighbours with the same limit merge into one segment
-    limit = np.where(g.radius > 0, np.minimum(speed, np.sqrt(a_lat * g.radius)), speed)
-    bounds, caps, stops, turns = [0.0], [], [True], []
-    for k in range(limit.size):
-        if g.s1[k] <= g.s0[k]:
-            continue                                   # a leg used up by its two corners
-        if caps and caps[-1] == limit[k] and not g.stop[k]:
-            bounds[-1] = g.s1[k]
-        else:
-            stops[-1] = stops[-1] or bool(g.stop[k])
-            if g.stop[k]:
-                turns.append((g.s0[k], float(g.stop_turn[k]), k))
-            bounds.append(g.s1[k])
-            caps.append(limit[k])
-            stops.append(False)
-    stops[-1] = True
-    b, cap = np.array(bounds), np.array(caps)
-    # v² at the nodes: at most each adjacent segment's limit, 0 at the ends and sharp corners
-    w = np.minimum(np.concatenate([[0.0], cap ** 2]), np.concatenate([cap ** 2, [0.0]]))
-    w[np.array(stops)] = 0.0
-    a = a_max / SMOOTH_STEP_PEAK
-    for i in range(cap.size):                          # forward: accelerate at most a
-        w[i + 1] = min(w[i + 1], w[i] + 2 * a * (b[i + 1] - b[i]))
-    for i in range(cap.size - 1, -1, -1):              # backward: decelerate at most a
-        w[i] = min(w[i], w[i + 1] + 2 * a * (b[i + 1] - b[i]))
-    phases = []                                        # (s0, s1, va, vb)
-    for i in range(cap.size):
-        phases += _segment_phases(b[i], b[i + 1], w[i], w[i + 1], cap[i] ** 2, a)
-    p = _phases(phases)
-    p = _Profile(p.t0, p.dur, p.s0, p.ds, p.va, p.vb, float(b[-1]))
-    if not turns:
-        return p
-    # a pause for each turn on the spot: the phases from the stop on start later
-    t0 = p.t0.copy()
-    turn_t0, turn_dur, turn_from, turn_angle, yaws, firsts = [], [], [], [], [], []
-    for s_stop, angle, k in turns:
-        first = int(np.searchsorted(p.s0, s_stop, side="left"))     # the first phase from the stop
-        yaw = _yaw_profile(angle, yaw_rate, yaw_acceleration)
-        length = float(yaw.t0[-1] + yaw.dur[-1])
-        start = float(t0[first])
-        turn_t0.append(start)
-        turn_dur.append(length)
-        turn_from.append(math.atan2(g.uy[k - 1], g.ux[k - 1]) if g.kind[k - 1] == _LINE else 0.0)
-        turn_angle.append(angle)
-        yaws.append(yaw)
-        firsts.append(first)
-        t0[first:] += length
-    return dataclasses.replace(p, t0=t0, turn_t0=np.array(turn_t0), turn_dur=np.array(turn_dur),
-                               turn_from=np.array(turn_from), turn_angle=np.array(turn_angle),
-                               turn_phases=tuple(yaws), turn_first=tuple(firsts))
-
-
-# ---------------------------------------------------------------------- waypoint CSV text
-
-#: Header names of the x and y columns (compared without case, spaces and quotes).
-X_NAMES = ("x", "x_m", "x[m]", "x(m)")
-Y_NAMES = ("y", "y_m", "y[m]", "y(m)")
-
-
-def _cell_name(cell: str) -> str:
-    return cell.strip().strip("\"'").replace(" ", "").lower()
-
-
-def parse_waypoint_csv(text: str) -> list[tuple[float, float]]:
-    """The waypoints [m] of a CSV text, in the forms such files come in.
-
-    Blank lines and lines that start with ``#`` are skipped. The separator is that of the
-    first other line: ``;``, a tab, ``,``, or else runs of spaces. That line is a header
-    when it is not all numbers: it names the x and y columns (``x,y``, ``X,Y``, ``x_m,y_m``,
-    ``x [m]``..., any case, in any position; other columns are ignored); without a header the
-    first two columns are x and y (further ones ignored). Each later line gives two plain
-    numbers (``1``, ``-0.5``, ``2.5e-3``) in those columns.
-
-    Raises ``ValueError`` ``line N: ... found '...'`` naming the file's line (1-based, blank
-    and comment lines counted) and what it holds; a waypoint that repeats the one before it
-    is named with both lines.
-
-    >>> parse_waypoint_csv("# my path\\nX_m;Y_m;speed\\n0;0;1\\n\\n1.5;0;1\\n")
-    [(0.0, 0.0), (1.5, 0.0)]
-    >>> parse_waypoint_csv("0 0\\n2 1\\n")
-    [(0.0, 0.0), (2.0, 1.0)]
-    """
-    from .._numbers import NOT_FINITE, PLAIN_NUMBER
-    rows = [(n, ln.strip()) for n, ln in enumerate(text.splitlines(), 1)]
-    rows = [(n, ln) for n, ln in rows if ln and not ln.startswith("#")]
-    if not rows:
-        return []                 # the caller says how many waypoints it needs
-    first_n, first = rows[0]
-    sep = next((c for c in (";", "\t", ",") if c in first), None)
-
-    def cells(line: str) -> list[str]:
-        return [c.strip() for c in (line.split(sep) if sep else line.split())]
-
-    def number(cell: str) -> float | None:
-        cell = cell.strip().strip("\"'")
-        return float(cell) if PLAIN_NUMBER.fullmatch(cell) or NOT_FINITE.fullmatch(cell) else None
-
-    head = cells(first)
-    numeric = len(head) >= 2 and all(number(c) is not None for c in head[:2])
-    if numeric:
-        ix, iy, data = 0, 1, rows
-    else:
-        names = [_cell_name(c) for c in head]
-        ix = next((i for i, c in enumerate(names) if c in X_NAMES), None)
-        iy = next((i for i, c in enumerate(names) if c in Y_NAMES), None)
-        if ix is None or iy is None:
-            raise ValueError(f"line {first_n}: found {first!r}: expected a header naming the x and y columns "
-                             "(x,y or X,Y or x_m,y_m; separated by ',', ';' or tabs) or two numbers x,y")
-        data = rows[1:]
-    shown = "the first two columns" if numeric else f"columns {head[ix]!r} and {head[iy]!r}"
-    points, lines = [], []
-    for n, ln in data:
-        row = cells(ln)
-        values = [number(row[i]) if i < len(row) else None for i in (ix, iy)]
-        if values[0] is None or values[1] is None:
-            raise ValueError(f"line {n}: expected two numbers x,y ({shown}"
-                             f"{', separated by ' + repr(sep) if sep else ''}), found {ln!r}")
-        x, y = values
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"line {n}: waypoints must be finite, found {ln!r}")
-        if points and (x, y) == points[-1]:
-            raise ValueError(f"line {n}: waypoint ({x:g}, {y:g}) repeats the one before it (line {lines[-1]})")
-        points.append((x, y))
-        lines.append(n)
-    return points

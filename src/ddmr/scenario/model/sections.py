@@ -1,0 +1,166 @@
+"""The scenario's sections: their base and types, the sections made from a class's parameter
+declarations (:func:`section_model`), and the robot's own: ``[robot]``, ``[motors]``,
+``[supply]``, ``[actuator]`` and ``[plant]``."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import types as pytypes
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, Strict, create_model, field_validator, model_validator
+
+from ...model.actuator import ACTUATORS
+from ...model.params import MotorParams, RobotParams, SupplyParams
+from ...model.velocity_lag import VelocityLag  # noqa: F401 (registers the actuator)
+
+
+class Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              validate_default=True, strict=False)
+
+
+# Strict: a number is a TOML number (an integer is fine for a float), a flag a TOML boolean;
+# "95" or "yes" are type errors, never silently converted.
+Num = Annotated[float, Strict()]
+Pos = Annotated[float, Strict(), Field(gt=0)]
+NonNeg = Annotated[float, Strict(), Field(ge=0)]
+Flag = Annotated[bool, Strict()]
+
+
+class Actuator(Section):
+    """Which actuator model drives the wheels."""
+
+    kind: Literal[tuple(ACTUATORS)] = Field("dc", description="; ".join(
+        f"{name}: {cls.summary}" for name, cls in ACTUATORS.items()))
+    torque_limit_nm: Pos = Field(1.9, description="torque limit of the ideal drives (kind = torque) [N m]")
+    tau_s: Pos = Field(VelocityLag.__dataclass_fields__["tau_s"].default, description=(
+        "time constant of the wheels' first-order lag (kind = velocity_lag) [s]"))
+    max_wheel_accel_rad_s2: Pos | None = Field(None, description=(
+        "the wheels' acceleration limit (kind = velocity_lag) [rad/s^2]; unset: none"))
+    transport_delay_s: NonNeg = Field(0.0, description=(
+        "time from a wheel-speed command to the wheels' answer (kind = velocity_lag) [s]; adds to "
+        "disturbances.delay_s"))
+
+
+def _annotation(d: dict):
+    """The pydantic type of a parameter's declaration (:func:`ddmr._params.param`)."""
+
+    t = d["type"]
+    optional = isinstance(t, pytypes.UnionType) and type(None) in t.__args__
+    if optional:
+        t = next(a for a in t.__args__ if a is not type(None))
+    if dataclasses.is_dataclass(t):
+        base = section_model(t)
+    elif d.get("choices"):
+        base = Literal[tuple(d["choices"])]
+    elif t is bool:
+        base = Flag
+    elif t in (float, int):
+        bounds = {k: d[k] for k in ("gt", "ge", "le") if d.get(k) is not None}
+        base = Annotated[t, Strict(), Field(**bounds)]
+    else:
+        base = t
+    return base | None if optional or d["default"] is None else base
+
+
+def _describe(d: dict) -> str:
+    head = (f"{d['symbol']}, {d['description']}" if d["description"] else d["symbol"]) if d.get("symbol") \
+        else d["description"]
+    unit = d.get("unit")
+    if unit == "-" and d.get("type") is float and not d.get("choices"):
+        return f"{head} [-]"
+    return f"{head} [{unit}]" if unit not in (None, "-", "") else head
+
+
+@functools.cache
+def section_model(cls, doc: str | None = None, name: str | None = None) -> type[Section]:
+    """The scenario section of a class of parameters (a controller, a robot, a motor),
+    generated from its declarations (:func:`ddmr._params.param`; or the class's own
+    ``section_declarations()``)."""
+    from ..._params import declarations
+    decls = (cls.section_declarations() if hasattr(cls, "section_declarations")
+             else {n: d for n, d in declarations(cls).items() if d["section"]})
+    fields = {}
+    for key, d in decls.items():
+        default = d["default"]
+        if default is dataclasses.MISSING:
+            fields[key] = (_annotation(d), Field(description=_describe(d)))
+        else:
+            fields[key] = (_annotation(d), Field(default, description=_describe(d)))
+    doc = doc or getattr(cls, "summary", "") or (cls.__doc__ or "").strip().splitlines()[0]
+    return create_model(name or f"{cls.__name__}Section", __base__=Section, __doc__=doc, **fields)
+
+
+Robot = section_model(RobotParams, "Mass and geometry (paper Table A1).", "Robot")
+_MOTORS_DOC = ("DC motors, one per wheel. The defaults are ASSUMED (the paper gives none): a run's metadata.json "
+               "and figures state the values used and which were not set.")
+
+
+class Motors(section_model(MotorParams, _MOTORS_DOC, "MotorKeys")):
+    __doc__ = _MOTORS_DOC + " preset names a real motor whose datasheet fills the keys not set here."
+
+    preset: str | None = Field(None, description=(
+        "a real motor by name, its maker's figures turned into the keys above that are not set here "
+        "(explicit keys win; `ddmr validate` says which came from where): "
+        "cim, neo, neo_550, falcon_500, kraken_x60 (bare motors: set gear_ratio), xl430_w250, xm430_w350 "
+        "(Dynamixel servos), pololu_37d_30 (gearmotor); see ddmr.model.presets"))
+
+    @field_validator("preset")
+    @classmethod
+    def _known_preset(cls, name):
+        from ...model.presets import get_preset
+        if name is not None:
+            get_preset(name)                 # ValueError: unknown, with a did-you-mean
+        return name
+
+    @model_validator(mode="after")
+    def _fill_from_preset(self):
+        """The keys not set take the preset's values; ``model_fields_set`` still says which were set."""
+        if self.preset is not None:
+            from ...model.presets import preset_values
+            given = {f: getattr(self, f) for f in self.model_fields_set if f != "preset"}
+            for key, value in preset_values(self.preset, given).items():
+                object.__setattr__(self, key, value)
+        return self
+
+    def params(self) -> dict:
+        """The :class:`~ddmr.model.params.MotorParams` fields (all but ``preset``)."""
+        return self.model_dump(exclude={"preset"})
+
+    def from_preset(self) -> list[str]:
+        """The fields whose values the preset gave (not set in the scenario)."""
+        if self.preset is None:
+            return []
+        from ...model.presets import preset_values
+        given = {f: getattr(self, f) for f in self.model_fields_set if f != "preset"}
+        return [f for f in preset_values(self.preset, given)]
+
+
+Supply = section_model(SupplyParams, (
+    "The supply behind the motor driver (actuator kind = dc): its voltage is motors.supply_voltage_v, its "
+    "internal resistance makes it sag under load; without regeneration the driver dissipates what the motors "
+    "feed back."), "Supply")
+
+
+class PlantModel(Section):
+    """Which model of the robot's body is simulated."""
+
+    model: Literal["reduced", "mujoco"] = Field("reduced", description=(
+        "reduced: the reduced Lagrange dynamics, wheels that never slip (SPEC section 1); mujoco: a MuJoCo "
+        "multibody, wheels held by friction on the ground, the same DC motors (single runs only, sampled mode; "
+        "pip install mujoco)"))
+    friction: Pos = Field(1.0, description="wheel-ground Coulomb friction coefficient (model = mujoco) [-]")
+    timestep_s: Pos = Field(1e-4, description="MuJoCo's time step; the control period must be a whole number of them [s]")
+    support: Literal["level", "casters"] = Field("level", description=(
+        "level: ideal casters that hold the chassis level; casters: a free body on two frictionless casters"))
+    contact_impedance: Annotated[float, Strict(), Field(gt=0, lt=1)] = Field(0.99, description="MuJoCo solimp: closer to 1 is harder [-]")
+    impratio: Annotated[float, Strict(), Field(ge=1)] = Field(100.0, description="frictional/normal impedance ratio [-]")
+
+    def settings(self):
+        """The :class:`ddmr.model.mujoco_plant.MujocoSettings`, or None for the reduced model."""
+        if self.model == "reduced":
+            return None
+        from ...model.mujoco_plant import MujocoSettings
+        return MujocoSettings(**self.model_dump(exclude={"model"}))
