@@ -1,4 +1,5 @@
-"""A user's own velocity loop, named in a scenario as ``"FILE.py:CLASS"``.
+"""A user's own velocity loop or tracking law, named in a scenario as ``"FILE.py:CLASS"``
+(``controller.velocity_loop``, ``controller.tracking``).
 
 A scenario that names one is code, as a script is: the commands that simulate import the
 file (saying so on stderr, ``ddmr: loading user code FILE``, where the command line asked
@@ -17,13 +18,14 @@ import math
 import sys
 from pathlib import Path
 
-from .protocol import REGISTRY, VelocityLoop, get_loop, register
+from .protocol import LOOPS, TRACKING, TrackingLaw, VelocityLoop
 
 _LOADED: dict[str, type] = {}
 _CHECKED: set = set()
 
 #: what a law returns
 LAW_RETURNS = "(u_R, u_L, rates, sigma_1, sigma_2)"
+TRACKING_RETURNS = "(e_x, e_y, e_theta, v_c, omega_c, v_c_dot, omega_c_dot, V)"
 
 
 def absolute_spec(spec: str, base_dir: Path | str) -> str:
@@ -55,15 +57,26 @@ def resolve_loop(spec: str, base_dir: Path | None) -> type[VelocityLoop]:
 
     Importing runs the user's file: only the commands that simulate (and ``ddmr validate``)
     call this, on a scenario the user gave; nothing that reads results does."""
+    return _resolve(spec, base_dir, LOOPS)
+
+
+def resolve_tracking(spec: str, base_dir: Path | None) -> type[TrackingLaw]:
+    """:func:`resolve_loop` for ``tracking = spec``: a registered tracking law, or a user's
+    ``FILE.py:CLASS`` (a :class:`ddmr.control.TrackingLaw`), imported and registered."""
+    return _resolve(spec, base_dir, TRACKING)
+
+
+def _resolve(spec: str, base_dir: Path | None, family):
     if ":" not in spec:
-        return get_loop(spec)           # a loaded user's loop is registered under its name too
+        return family.get(spec)         # a loaded user's part is registered under its name too
+    what = "loop" if family is LOOPS else family.what
     file, _, name = spec.rpartition(":")
     path = Path(file) if base_dir is None else Path(base_dir) / file
     key = f"{path.resolve()}:{name}"
     if key in _LOADED:
         cls = _LOADED[key]
-        if REGISTRY.get(cls.name) is not cls:     # another file's loop of that name resolved since
-            register(cls)
+        if family.registry.get(cls.name) is not cls:     # another file's part of that name resolved since
+            family.register(cls)
         return cls
     check_spec(spec)
     from .._files import FileReadError, open_regular
@@ -87,8 +100,8 @@ def resolve_loop(spec: str, base_dir: Path | None) -> type[VelocityLoop]:
             raise
         except SystemExit as exc:       # the user's file: one line, and never the command's exit
             del sys.modules[module_name]
-            raise ValueError(f"{spec!r}: importing {path} called sys.exit({exc.code!r}); a loop's file "
-                             "must only define and register its loop") from None
+            raise ValueError(f"{spec!r}: importing {path} called sys.exit({exc.code!r}); a {what}'s file "
+                             f"must only define and register its {what}") from None
         except BaseException as exc:  # noqa: BLE001 - the user's file: one line, not a traceback
             del sys.modules[module_name]
             what = " ".join(str(exc).split()) or "(no message)"
@@ -96,11 +109,11 @@ def resolve_loop(spec: str, base_dir: Path | None) -> type[VelocityLoop]:
     cls = getattr(module, name, None)
     if cls is None:
         raise ValueError(f"{spec!r}: {path} defines no {name!r}")
-    if not (isinstance(cls, type) and issubclass(cls, VelocityLoop)):
-        raise ValueError(f"{spec!r}: {name} is not a ddmr.control.VelocityLoop")
-    if REGISTRY.get(getattr(cls, "name", None)) is not cls:
+    if not (isinstance(cls, type) and issubclass(cls, family.base)):
+        raise ValueError(f"{spec!r}: {name} is not a ddmr.control.{family.base.__name__}")
+    if family.registry.get(getattr(cls, "name", None)) is not cls:
         try:
-            register(cls)
+            family.register(cls)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{spec!r}: {exc}") from None
     _LOADED[key] = cls
@@ -116,8 +129,8 @@ def _sha256(path: Path) -> str | None:
         return None
 
 
-def plugin_info(cls: type[VelocityLoop]) -> dict | None:
-    """What a reader of results needs of a user's loop ``cls`` (None for one of ddmr's):
+def plugin_info(cls) -> dict | None:
+    """What a reader of results needs of a user's loop or tracking law ``cls`` (None for one of ddmr's):
     its ``spec`` (``FILE.py:CLASS``, the file absolute), ``name`` (its scenario section),
     ``title``, ``summary``, ``state``, ``file`` and its ``sha256``, and its ``parameters``
     (``{field: {unit, symbol, description, default}}``). Plain JSON, written into a run's
@@ -142,7 +155,7 @@ def plugin_info(cls: type[VelocityLoop]) -> dict | None:
         params[field] = dict(unit=d.get("unit") or "", symbol=d.get("symbol") or "",
                              description=d.get("description") or "", default=default)
     return dict(spec=f"{file}:{cls.__name__}" if file else cls.__name__, name=cls.name, title=cls.title or "",
-                summary=cls.summary or "", state=list(cls.state), file=str(file) if file else None,
+                summary=cls.summary or "", state=list(getattr(cls, "state", ())), file=str(file) if file else None,
                 sha256=_sha256(file) if file else None, parameters=params)
 
 
@@ -221,7 +234,8 @@ def _is_compiled(fn) -> bool:
 
 
 def check_law(controller, nominal, *, period_s: float, limits=None) -> None:
-    """Compile the law and init of a user's velocity loop (``controller.velocity``) for the
+    """Compile the law and init of a user's velocity loop (``controller.velocity``), and the
+    law of a user's tracking law (``controller.kinematic``), for the
     types the engines give them and evaluate them on one sample, through the single-run
     engine's own kernels (what ``ddmr run`` calls each control period): ``ValueError``, one
     line naming the file, the class and what is wrong (a law that is not compiled, returns
@@ -234,41 +248,52 @@ def check_law(controller, nominal, *, period_s: float, limits=None) -> None:
     from ..control.tracking import N_CTRL_STATE, N_INFO
     from ..model.plant import N_MEASURED, N_STATE, OMEGA, V
     from ..sim.kernels import kernel_key, kernels
-    loop = controller.velocity
+    loop, law = controller.velocity, controller.kinematic
     cls = type(loop)
-    if getattr(cls, "builtin", False):
+    if getattr(cls, "builtin", False) and getattr(type(law), "builtin", False):
         return
     ready()                                   # ddmr's own kernels, the user's law with them
     cc = controller.consts(nominal, limits=limits, period_s=period_s)
     key = kernel_key(cc)
     if key in _CHECKED:
         return
-    where = _where(cls)
-    n_slots = len(cls.state)
-    for fn in ("law", "init"):
-        f = getattr(cls, fn)
-        if not _is_compiled(f):
-            raise ValueError(f"{where}: {fn} is a plain Python function, not a compiled one: decorate it with "
-                             "numba.njit(inline=\"always\", error_model=\"numpy\") (docs/extending.md)")
-        raised = _raises(f)
-        if raised is not None:
-            raise ValueError(f"{where}: {fn} {raised[0]} (line {raised[1]}): a compiled law must not raise, "
-                             "it would stop every run of a sweep; return math.nan instead (the run then diverges)")
     # one sample: moving at 0.1 m/s, turning, slightly off the path; the measured state a
     # tuple and the controller's state an array, as the single-run engine gives them
     z = np.zeros(N_STATE + N_CTRL_STATE)
     z[1], z[V], z[OMEGA] = 0.01, 0.1, 0.05
     measured = tuple(float(v) for v in z[:N_MEASURED])
     pn = nominal.consts()
-    k = loop.kernel_consts(nominal)
-    checks = (("init", (k, 0.1, 0.05), n_slots, None),
-              ("law", (k, measured, 0.1, 0.05, 0.0, 0.0, z[N_STATE:], pn, float(cc.u_max)), 5, n_slots))
-    for fn, args, n, rates in checks:
-        try:
-            out = getattr(cls, fn)(*args)
-        except Exception as exc:  # noqa: BLE001 - the user's law: one line
-            raise ValueError(f"{where}: {fn} {_failure(exc)}") from None
-        _check_returns(where, fn, out, n, rates, cls.state)
+    parts = []
+    if not getattr(cls, "builtin", False):
+        k = loop.kernel_consts(nominal)
+        parts.append((cls, (("init", (k, 0.1, 0.05), len(cls.state), None),
+                            ("law", (k, measured, 0.1, 0.05, 0.0, 0.0, z[N_STATE:], pn, float(cc.u_max)), 5,
+                             len(cls.state)))))
+    if not getattr(type(law), "builtin", False):
+        ref = (0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+        parts.append((type(law), (("law", (law.kernel_consts(nominal), measured, ref), 8, None),)))
+    for part, checks in parts:
+        where = _where(part)
+        for fn in ("law", "init")[:len(checks)]:           # (the law first, as its message has always come)
+            f = getattr(part, fn)
+            if not _is_compiled(f):
+                raise ValueError(f"{where}: {fn} is a plain Python function, not a compiled one: decorate it with "
+                                 "numba.njit(inline=\"always\", error_model=\"numpy\") (docs/extending.md)")
+            raised = _raises(f)
+            if raised is not None:
+                raise ValueError(f"{where}: {fn} {raised[0]} (line {raised[1]}): a compiled law must not raise, it "
+                                 "would stop every run of a sweep; return math.nan instead (the run then diverges)")
+        for fn, args, n, rates in checks:
+            try:
+                out = getattr(part, fn)(*args)
+            except Exception as exc:  # noqa: BLE001 - the user's law: one line
+                raise ValueError(f"{where}: {fn} {_failure(exc)}") from None
+            if issubclass(part, VelocityLoop):
+                _check_returns(where, fn, out, n, rates, part.state)
+            elif not (isinstance(out, tuple) and len(out) == n and all(_plain(v) for v in out)):
+                got = f"{len(out)} values" if isinstance(out, tuple) else type(out).__name__
+                raise ValueError(f"{where}: law returns {got}, expected a tuple of {n} floats {TRACKING_RETURNS}")
+    where = _where(cls if not getattr(cls, "builtin", False) else type(law))
     # the engine's own path: its kernels for this controller (cached, and those `ddmr run`
     # calls): the controller's initial state, then one control sample as each period has it
     try:
@@ -279,7 +304,7 @@ def check_law(controller, nominal, *, period_s: float, limits=None) -> None:
         kern["_sample"](z[:N_STATE], 0, np.zeros(5), 0, np.zeros(2), float(period_s), pn, pn, z[N_STATE:], ref,
                         cc, np.zeros(N_CTRL_STATE), np.zeros(N_INFO))
     except Exception as exc:  # noqa: BLE001 - a law that compiled alone but not in the kernels
-        raise ValueError(f"{where}: the single-run engine with this loop {_failure(exc)}") from None
+        raise ValueError(f"{where}: the single-run engine with this controller {_failure(exc)}") from None
     _CHECKED.add(key)
 
 
