@@ -84,7 +84,9 @@ def run_metrics(result: SimResult, settings: MetricSettings = MetricSettings()) 
     sig = result.signals
 
     def col(name, fill=0.0):
-        return np.ascontiguousarray(sig[name][:n], dtype=float) if name in sig else np.full(n, fill)
+        # (a writable C-ordered copy: a results directory's arrays are read-only, and each kind of
+        # array would compile the metrics again)
+        return np.array(sig[name][:n], dtype=float) if name in sig else np.full(n, fill)
     dc = "electrical_energy" in sig and "i_R" in sig
     period = float(t[1] - t[0]) if len(t) > 1 else 1.0
     landing = np.array([0, *result.meta.get("landing_steps", ())], dtype=np.int64)

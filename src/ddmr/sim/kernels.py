@@ -1,6 +1,7 @@
-"""The compiled kernels for a controller: numba's cached ones for ddmr's velocity loops under
-KBBC, copies specialised on the controller's type for another tracking law or a user's
-loop (see :func:`ddmr._jit.copies`).
+"""The compiled kernels for a controller: ddmr's own dispatchers for its own loops and
+laws (specialised by numba on each law's type, cached with ddmr), with copies of the lane
+kernels for a law other than KBBC; copies of every kernel for a user's loop or law (see
+:func:`ddmr._jit.copies`).
 
 Every compiled function that takes a controller's constants must be called through here:
 a user's loop type in the index of ddmr's own cache would make that index unreadable to
@@ -63,9 +64,16 @@ def _reach() -> dict:
 def kernels(cc) -> dict:
     """``{name: dispatcher}`` of the engine's and the batch engine's kernels for the
     controller constants ``cc`` (:class:`ddmr.control.tracking.ControllerConsts`; their
-    numba type is what counts): ddmr's own for its default type (ddmr's velocity loops,
-    which share one type, under KBBC), else copies specialised on that type, cached apart
-    (:func:`cache_dir`)."""
+    numba type is what counts).
+
+    For ddmr's own loops and laws, ddmr's own dispatchers, which numba specialises on each
+    law's type and caches with ddmr (a law's run compiles only what reads the controller:
+    the plant's periods, the metrics and the noise are shared by every law); only the lane
+    kernels, which read the constants out of flat rows by the template ``CC0``, are copies
+    for a law other than KBBC (:func:`_lane_copies`), cached apart. For a user's loop or law,
+    copies of every kernel that reaches the controller, cached apart (:func:`cache_dir`): a
+    user's type in the index of ddmr's own cache would make it unreadable to every process
+    that has not imported the user's file."""
     from .._jit import ready
     from ..control.protocol import loop_of, tracking_of
     from . import lanes
@@ -77,9 +85,27 @@ def kernels(cc) -> dict:
         from .._jit import copies
         from .._layout import kind_leaves, strided_reader
         reader = strided_reader(cc, lanes.LANES, given=kind_leaves(cc), name="read_cc")
-        _COPIES[key] = copies(_specialised(), overrides={"CC0": cc, "read_cc": reader},
-                              cache_dir=cache_dir(loop_of(cc.loop), tracking_of(cc.track)))
+        overrides = {"CC0": cc, "read_cc": reader}
+        law, loop = tracking_of(cc.track), loop_of(cc.loop)
+        if law.builtin and loop.builtin:
+            made = copies(_lane_copies(_specialised(), overrides), overrides=overrides, cache_dir=cache_dir(law))
+            _COPIES[key] = {**_specialised(), **made}
+        else:
+            _COPIES[key] = copies(_specialised(), overrides=overrides, cache_dir=cache_dir(loop, law))
     return _COPIES[key]
+
+
+def _lane_copies(found: dict, overrides: dict) -> dict:
+    """The dispatchers of ``found`` that read a global of ``overrides`` or call one that does
+    (by name): what must be copied for those globals to change."""
+    names = {n: set(d.py_func.__code__.co_names) for n, d in found.items()}
+    need = {n for n, used in names.items() if used & set(overrides)}
+    grew = True
+    while grew:
+        more = {n for n, used in names.items() if n not in need and used & need}
+        grew = bool(more)
+        need |= more
+    return {n: found[n] for n in need}
 
 
 def kernel_key(cc) -> tuple:

@@ -158,7 +158,8 @@ def run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
     queue = np.zeros((delay + 2, 2))
     mbuf = measurement_buffer(z, timing)
     fine = np.zeros((1, len(FINE_LABELS)))          # (no plant-rate log)
-    return run_segment(z, ref, ref_step, n_steps, 0, n_steps + 1, substeps, period, continuous, a, b, c,
+    # (k0 typed int64, as from Python: a literal 0 compiled run_segment a second time)
+    return run_segment(z, ref, ref_step, n_steps, np.int64(0), n_steps + 1, substeps, period, continuous, a, b, c,
                         phases, phase_step, jumps, pn, cc, noise, cpr, delay, timing, counts, queue, mbuf, fine,
                         log)
 

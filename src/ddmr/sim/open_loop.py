@@ -79,8 +79,8 @@ def replay(plant: Plant, t_s, inputs, *, payload: Payload | None = None,
     >>> x.shape
     (2, 7)
     """
-    t = np.ascontiguousarray(t_s, dtype=float)
-    u = np.ascontiguousarray(inputs, dtype=float)
+    t = np.array(t_s, dtype=float)              # (copies: writable and C-ordered, one compiled signature
+    u = np.array(inputs, dtype=float)           # whether the caller's arrays were read-only or not)
     if t.ndim != 1 or u.shape != (t.shape[0], 2):
         raise ValueError(f"`t_s` (n,) and `inputs` (n, 2) must match, got {t.shape} and {u.shape}.")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(u))):
