@@ -62,9 +62,27 @@ def test_batch_reports_divergence():
     torque = {"kind": "torque", "torque_limit_nm": 1e6}
     bad = _spec(actuator=torque, controller={"pid": {"kp": 200.0, "ki": 0.0, "kd": 0.0}})
     good = _spec(actuator=torque, controller={"pid": {"kp": 10.0, "ki": 0.0, "kd": 0.0}})
-    res = simulate_batch([bad, good])
+    res = simulate_batch([bad, good])       # (two runs: run by run, through the single-run loop)
     assert res["ok"].tolist() == [False, True]
     assert math.isnan(res["capture_time_s"][0])
+    _assert_diverged_metrics(res, 0, bad)
+
+
+def _assert_diverged_metrics(res, i, spec):
+    """Run ``i`` of the batch ``res`` diverged and has the metrics ``ddmr run`` gives it: those
+    of its samples before the divergence, checked against numpy on the single run's log."""
+    single = spec.simulate()
+    assert not single.ok and not res["ok"][i]
+    want = run_metrics(single, spec.metrics)
+    for key in METRIC_KEYS:
+        assert (math.isnan(res[key][i]) if want.get(key) is None else res[key][i] == want[key]), key
+    e = single["e_y"][:-1]                  # (the last row is the blow-up)
+    assert res["e_y_max"][i] == np.abs(e).max()
+    assert math.isclose(res["e_y_rms"][i], math.sqrt(np.mean(e * e)), rel_tol=1e-12)
+    t = single.t_s[:-1]
+    a = np.abs(e)
+    assert math.isclose(res["e_y_iae"][i], float(np.sum(0.5 * (a[1:] + a[:-1]) * np.diff(t))), rel_tol=1e-9)
+    assert math.isnan(res["max_position_error_late_m"][i]) and math.isnan(res["capture_time_s"][i])
 
 
 def test_batch_rejects_mixed_timing():
@@ -137,7 +155,7 @@ def test_simd_lanes_equal_single_runs_bit_for_bit(extra, actuator):
             assert np.array_equal(got, want, equal_nan=True), i
             assert np.array_equal(batch["position_error_trace"][i], spec.simulate()["position_error"][::50])
         else:
-            assert np.isnan(got).all()
+            _assert_diverged_metrics(batch, i, spec)
             trace = batch["position_error_trace"][i]
             n = len(spec.simulate().t_s) - 1          # the samples before the divergence
             assert np.isfinite(trace[: (n - 1) // 50 + 1]).all() and np.isnan(trace[(n - 1) // 50 + 1:]).all()

@@ -15,7 +15,9 @@ initial state and noise seed; they share the reference, the timing and the integ
 
 Either way every equation is the single-run engine's own function, so a run of the batch
 equals the same run of :func:`ddmr.simulate` bit for bit (``tests/sim/test_batch.py``).
-A run that diverged has ``ok`` False and NaN metrics.
+A run that diverged has ``ok`` False and, as in :func:`ddmr.analysis.metrics.run_metrics`,
+the metrics of its samples before the divergence (none of the late window, the capture or
+the payloads).
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ from .lanes import LANES, MIN_LANE_RUNS, N_PC, log_metrics  # noqa: F401
 from .streaming import METRIC_KEYS
 from .windows import MetricSettings
 
+#: the metrics a run that diverged does not have (as run_metrics)
+_NOT_DIVERGED = [j for j, k in enumerate(METRIC_KEYS)
+                 if k in ("max_position_error_late_m", "capture_time_s") or k.startswith("payload")]
 _SHARED_TIMING = ("duration_s", "control_period_s", "substeps", "mode", "integrator")
 
 
@@ -55,8 +60,9 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     -------
     dict
         ``{metric: ndarray (N,)}`` for :data:`METRIC_KEYS` (NaN where a metric does not
-        exist, e.g. no capture, and every metric of a run that diverged) and ``"ok"``:
-        bool (N,), False where a run diverged.
+        exist, e.g. no capture; a run that diverged has those of its samples before the
+        divergence, as :func:`ddmr.analysis.metrics.run_metrics` gives) and ``"ok"``: bool
+        (N,), False where a run diverged.
     """
     if isinstance(trace_every, bool) or not isinstance(trace_every, int) or trace_every < 0:
         raise ValueError(f"`trace_every` must be an integer >= 0, got {trace_every!r}.")
@@ -88,7 +94,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
                                    kw["mode"] == "continuous")
     n = len(specs)
     runs = [run_inputs(s.plant, s.nominal_plant, s.controller, s.disturbances, s.disturbances.payloads,
-                       s.sim_kwargs["initial_state"], ref[0], period) for s in specs]
+                       s.sim_kwargs["initial_state"], ref[0], period, n_steps) for s in specs]
     n_phase = max(r.phases.shape[0] for r in runs)
     phases = np.zeros((n, n_phase, N_PC))
     phase_steps = np.full((n, n_phase), n_steps + 2, dtype=np.int64)     # padding: never reached
@@ -114,10 +120,8 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     out = np.full((n, len(METRIC_KEYS)), np.nan)
     ok = np.zeros(n, dtype=np.bool_)
     traces = np.full((n, n_steps // trace_every + 1 if trace_every else 0), np.nan)
-    d0 = first.disturbances
-    delay, timing = d0.timing(period, first.plant.actuator.transport_delay_s)
-    cpr, delay = int(d0.encoder_counts_per_rev or 0), min(delay, n_steps + 1)
-    timing[1] = min(timing[1], n_steps + 1)
+    delay, timing = runs[0].delay, runs[0].timing     # (the same in every run, checked above)
+    cpr = int(first.disturbances.encoder_counts_per_rev or 0)
     whole = not timing.any()        # only whole samples of actuation delay: the SIMD lanes run it
     every = max(trace_every, 1)
     per_run = np.ones(n, dtype=np.bool_)
@@ -144,6 +148,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
                                pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay, timing,
                                first.plant.is_dc, u_max[idx], windows[idx], o, f, every, tr)
             out[idx], ok[idx], traces[idx] = o, f, tr
+    out[np.ix_(~ok, _NOT_DIVERGED)] = np.nan     # (it captured nothing)
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}
     result["ok"] = ok
     if trace_every:

@@ -40,8 +40,10 @@ def log_metrics(log, n, period, dc, u_max, late_after, capture, landing, out):
     pe = np.empty(n)
     for k in range(n):
         pe[k] = position_error(log[k, _CXR], log[k, _CXR + 1], log[k, _CX], log[k, _CX + 1])
-    series_metrics(n, period, log[:, _CE], log[:, _CE + 1], log[:, _CE + 2], pe, log[:, _CU], log[:, _CU + 1],
-                   log[:, _CLIM], dc, log[n - 1, _CEN:_CEN + _N_TOT], u_max, late_after, capture, landing, out)
+    c = np.ascontiguousarray      # (the columns as C-ordered arrays: the one signature run_metrics calls too)
+    series_metrics(n, period, c(log[:, _CE]), c(log[:, _CE + 1]), c(log[:, _CE + 2]), pe, c(log[:, _CU]),
+                   c(log[:, _CU + 1]), c(log[:, _CLIM]), dc, c(log[n - 1, _CEN:_CEN + _N_TOT]), u_max, late_after,
+                   capture, landing, out)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -60,8 +62,9 @@ def batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b,
                            phases[i], phase_steps[i], jumps[i], phase_consts(pn_rows[i]),
                            unflatten(cc_rows[i], 0, 1, CC0), noise, cpr, delay, timing, log)
         ok[i] = rows > 0
-        if rows > 0:
-            log_metrics(log, rows, period, dc, u_max[i], windows[i, 0], windows[i, 1], phase_steps[i], out[i])
+        good = rows if rows > 0 else -rows - 1        # (a run that diverged: the samples before its blow-up row)
+        if good > 0:
+            log_metrics(log, good, period, dc, u_max[i], windows[i, 0], windows[i, 1], phase_steps[i], out[i])
         for j in range(traces.shape[1]):
             k = j * trace_every
             if k < abs(rows) - (0 if rows > 0 else 1):
@@ -96,12 +99,13 @@ _W = layout(
     PHASE=1,                # the payload phase (0 before the first landing)
     WIN=2,                  # metric settings: late window start [s], capture radius [m]
     ACC=N_ACC,              # running metric sums
+    TOT=N_STATE - ENERGY,   # the totals (energies, peaks) at this sample, for a run that then diverges
     CC=0)                   # controller constants, last: their size is the controller's
 
 
-_S, _U, _PC, _XC, _PN, _NZ, _CNT, _PE, _UMAX, _LIVE, _BAD, _CMD, _PHASE, _WIN, _ACC, _CC = (
+_S, _U, _PC, _XC, _PN, _NZ, _CNT, _PE, _UMAX, _LIVE, _BAD, _CMD, _PHASE, _WIN, _ACC, _TOT, _CC = (
     _W[k] for k in ("S", "U", "PC", "XC", "PN", "NZ", "CNT", "PE", "UMAX", "LIVE", "BAD", "CMD", "PHASE", "WIN",
-                    "ACC", "CC"))
+                    "ACC", "TOT", "CC"))
 
 
 # Templates of the tuples read from the lanes. ``CC0`` has the type of the controller
@@ -201,6 +205,8 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind, tkind):
         if actuator == ACTUATOR_VELOCITY:           # ideal velocity: the body moves as commanded
             w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l] = commanded_velocity(h_r, h_l, pc)
         _raise_peaks(w, l, peaks(s, h_r, h_l, pc))
+        for j in range(N_STATE - ENERGY):
+            w[(_TOT + j) * LANES + l] = w[(_S + ENERGY + j) * LANES + l]
         pe = position_error(ref[0], ref[1], s[0], s[1])
         w[_PE * LANES + l] = pe
         e_x, e_y, e_th = tracking_errors(s[0], s[1], s[2], ref)
@@ -307,7 +313,10 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
         _lanes_check(w)
         for l in range(nl):
             if w[_LIVE * LANES + l] > 0.0 and w[_BAD * LANES + l] > 0.0:
-                w[_LIVE * LANES + l] = 0.0      # no metrics; the lane idles at rest from now on
+                # the metrics of samples 0 .. k, as the single-run engine's of a run that diverged
+                metrics_finish(w, _ACC * LANES + l, LANES, k + 1, period, actuator == ACTUATOR_DC,
+                               w, _TOT * LANES + l, LANES, phase_steps[lo + l], out[lo + l])
+                w[_LIVE * LANES + l] = 0.0      # the lane idles at rest from now on
                 for j in range(N_STATE):
                     w[(_S + j) * LANES + l] = 0.0
                 for j in range(N_CTRL_STATE):

@@ -52,10 +52,11 @@ def draw_figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, co
 
     def distribution(key):
         fig, ax = plt.subplots(figsize=(7.0, 3.6))
-        every = np.concatenate([m[key][np.isfinite(m[key])] for m in per_loop.values()])
+        done = {loop: m[key][m["ok"] & np.isfinite(m[key])] for loop, m in per_loop.items()}   # runs that completed
+        every = np.concatenate(list(done.values()))
         bins = np.histogram_bin_edges(every, bins=40) if every.size else 40
         for loop, m in per_loop.items():
-            x = m[key][np.isfinite(m[key])]
+            x = done[loop]
             if x.size:
                 ax.hist(x, bins=bins, alpha=0.6, label=f"{law} + {loop_title(loop)} ({x.size} runs)")
         ax.set_xlabel(f"{key} [{METRIC_UNITS.get(key, '-')}]")
@@ -101,7 +102,7 @@ def draw_figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, co
         fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
         for ax, metric in zip(axes, ("max_position_error_late_m", "e_y_rms")):
             for loop, m in per_loop.items():
-                ax.plot(x, m[metric][pick], ".", ms=3, alpha=0.6, label=f"{law} + {loop_title(loop)}")
+                ax.plot(x, np.where(m["ok"][pick], m[metric][pick], np.nan), ".", ms=3, alpha=0.6, label=f"{law} + {loop_title(loop)}")
             ax.set_xlabel(key)
             ax.set_ylabel(f"{metric} [{METRIC_UNITS.get(metric, '-')}]")
             ax.grid(True, alpha=0.3)

@@ -116,8 +116,8 @@ def controller_summary(m: dict, path_end_s=np.inf) -> dict:
     out = {"runs": int(m["ok"].shape[0]), "diverged_fraction": float(1.0 - m["ok"].mean()),
            "captured_fraction": float(np.mean(np.isfinite(capture) & ~at_rest)),
            "captured_at_rest_fraction": float(np.mean(at_rest))}
-    for k in METRIC_KEYS:
-        x = m[k][np.isfinite(m[k])]
+    for k in METRIC_KEYS:           # over the runs that completed (one that diverged has its metrics up to then)
+        x = m[k][m["ok"] & np.isfinite(m[k])]
         out[k] = None if x.size == 0 else dict(
             mean=float(x.mean()), p5=float(np.percentile(x, 5)), p50=float(np.percentile(x, 50)),
             p95=float(np.percentile(x, 95)), n=int(x.size))

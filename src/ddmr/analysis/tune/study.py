@@ -103,10 +103,12 @@ def score(metrics: dict, *, u_max: float, period_s: float, w_sat: float, w_chat:
     """The objective's parts of one candidate's metrics (see :mod:`ddmr.analysis.tune`)."""
     e = np.where(metrics["ok"], metrics["max_position_error_late_m"], DIVERGED_ERROR_M)
     e = np.where(np.isfinite(e), e, DIVERGED_ERROR_M)
-    sat = np.nan_to_num(metrics["supply_saturated_fraction"], nan=1.0)
+    ok = metrics["ok"]              # (a run that diverged: saturated and chattering all along, no energy)
+    sat = np.where(ok, np.nan_to_num(metrics["supply_saturated_fraction"], nan=1.0), 1.0)
     tv_chatter = 0.1 / period_s * 2.0 * u_max
-    chat = np.minimum(1.0, np.nan_to_num(metrics["control_total_variation_v_per_s"], nan=tv_chatter) / tv_chatter)
-    energy = np.nan_to_num(metrics["electrical_energy_j"], nan=0.0)
+    chat = np.where(ok, np.minimum(1.0, np.nan_to_num(metrics["control_total_variation_v_per_s"], nan=tv_chatter)
+                                   / tv_chatter), 1.0)
+    energy = np.where(ok, np.nan_to_num(metrics["electrical_energy_j"], nan=0.0), 0.0)
     p95 = float(np.percentile(e, 95))
     return dict(p95_error_m=p95, mean_saturated=float(sat.mean()), mean_chatter=float(chat.mean()),
                 diverged_fraction=float(1.0 - np.mean(metrics["ok"])), mean_energy_j=float(energy.mean()),
