@@ -175,3 +175,33 @@ def test_a_smooth_sliding_mode_and_a_users_robot_are_analysed():
     ph = a["phases"][0]
     assert a["verdict"] == "stable" and ph["assembled_error"] < 1e-8 and not ph["saturated"]
     assert all(lp["stable"] and lp["gain_margin"] > 1.0 for lp in ph["velocity_loops"].values())
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.04])
+def test_a_lagging_drive_has_its_lag_pole_and_its_transport_delay(delay_s):
+    # cmd_vel wheels (velocity_lag, no acceleration limit) at 50 Hz with the tracking law quiet:
+    # each wheel speed is w[k+1] = a w[k] + (1 − a) w_c[k − d] (the command held over the
+    # period), so the loop has the pole a twice (v and ω), and the actuator's transport delay
+    # of d = 2 periods puts 2 d poles at 0, a queue of d commands of the two wheels; a delay of
+    # 1.5 periods is refused in one line (the linearisation holds one input a period)
+    T, tau = 0.02, 0.12
+    spec = _spec(actuator={"kind": "velocity_lag", "tau_s": tau, "transport_delay_s": delay_s},
+                 controller={"velocity_loop": "none", "kinematic": QUIET_KBBC}, simulation={"control_period_s": T})
+    m = st.linearise(spec, speed_m_s=0.2)
+    eig = np.linalg.eigvals(m.closed)
+    # the engine integrates the lag with RK4: its pole is RK4's polynomial at z = −h/τ to the
+    # power of the substeps (within RK4's error, z⁵/120 a step, of exp(−T/τ))
+    n = spec.sim_kwargs["substeps"]
+    z = -T / n / tau
+    rk4 = (1 + z + z * z / 2 + z ** 3 / 6 + z ** 4 / 24) ** n
+    assert abs(rk4 - math.exp(-T / tau)) < n * abs(z) ** 5 / 120
+    assert np.sum(np.abs(eig - rk4) < 1e-9) == 2, eig
+    d = round(delay_s / T)
+    assert sum(lab.endswith("samples ago") for lab in m.labels) == 2 * d
+    # (a d-fold eigenvalue 0 of the queue's nilpotent block is computed to about the d-th root
+    # of the round-off: 1e-3 is that, not looser)
+    assert np.sum(np.abs(eig) < 1e-3) == 2 * d, eig
+    with pytest.raises(st.AnalysisError, match="whole periods of actuation"):
+        st.linearise(_spec(actuator={"kind": "velocity_lag", "tau_s": tau, "transport_delay_s": 0.03},
+                           controller={"velocity_loop": "none", "kinematic": QUIET_KBBC},
+                           simulation={"control_period_s": T}), speed_m_s=0.2)

@@ -35,6 +35,9 @@ class Actuator:
     input_axis: tuple[str, str]
     #: whether its inputs are wheel speeds [rad/s] (what ``velocity_loop = "none"`` commands)
     takes_wheel_speeds: bool = False
+    #: whether a payload landing from rest changes ``(v, ω)`` (the generalized momentum
+    #: conserved, :func:`ddmr.sim.inputs.landing_jump`); False for wheels that hold their speeds
+    landing_jumps: bool = True
     #: the time [s] from a command to the wheels' response beginning (0: none)
     transport_delay_s: float = 0.0
     #: one line for the scenario's ``actuator.kind`` and the docs

@@ -54,6 +54,7 @@ class VelocityLag(Actuator):
     input_unit = "rad/s"
     input_axis = ("wheel speed command [rad/s]", "speed commands")
     takes_wheel_speeds = True
+    landing_jumps = False           # the wheels hold their speeds: a landing changes nothing
 
     def __post_init__(self) -> None:
         check_number(self, "tau_s", positive=True, unit="s")

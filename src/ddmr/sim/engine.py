@@ -192,12 +192,10 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
             s0[: plant.n_state] = init
         planner.fill(0, s0[:3] + noise[0, :3], s0[3:5] + noise[0, 3:5], ref, ref_step, float(control_period_s))
     run = run_inputs(plant, nominal, controller, dist, payloads, initial_state, ref[0],
-                     float(control_period_s))
+                     float(control_period_s), n_steps)
     z = run.z0.copy()
     log = np.empty((n_steps + 1, len(LOG_LABELS)))
-    delay, timing = dist.timing(float(control_period_s), plant.actuator.transport_delay_s)
-    delay = min(delay, n_steps + 1)
-    timing[1] = min(timing[1], n_steps + 1)
+    delay, timing = run.delay, run.timing
     if planner is not None and (timing[1] > 0 or timing[2] > 0):
         raise ValueError(f"tracking {controller.kinematic.name!r} plans from the present state: it cannot take a "
                          "measurement delay (`disturbances.measurement_delay_s`)")

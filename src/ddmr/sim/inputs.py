@@ -47,11 +47,15 @@ class RunInputs(NamedTuple):
     cc: ControllerConsts
     noise_std: np.ndarray     # (5,) measurement noise standard deviations
     noise_seed: int
+    delay: int                # whole control periods of actuation delay (the disturbance's and the actuator's)
+    timing: np.ndarray        # (3,) [actuation fraction, whole measurement periods, measurement fraction]
 
 
 def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dist: Disturbances,
-               payloads, initial_state, ref0, period: float) -> RunInputs:
-    """The per-run inputs of :func:`run_kernel`, for the single-run and the batch engine alike."""
+               payloads, initial_state, ref0, period: float, n_steps: int | None = None) -> RunInputs:
+    """The per-run inputs of :func:`run_kernel`, for the single-run and the batch engine alike.
+    The delays (:meth:`Disturbances.timing`, with the actuator's transport delay) are capped
+    at ``n_steps + 1`` periods, the most a run of ``n_steps`` can see."""
     phase_steps, plants, jumps = payload_phases(plant, payloads, period)
     cc = controller.consts(nominal, limits=dist.limits, period_s=period)
     z0 = np.zeros(N_STATE + N_CTRL_STATE)
@@ -62,11 +66,15 @@ def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dis
     # through the kernels: a user's loop must never reach a cached dispatcher (ddmr.sim.kernels)
     kernels(cc)["controller_init"](z0[:N_STATE], ref0, cc, z0[N_STATE:])
     noise = dist.noise
+    delay, timing = dist.timing(period, plant.actuator.transport_delay_s)
+    if n_steps is not None:
+        delay = min(delay, n_steps + 1)
+        timing[1] = min(timing[1], n_steps + 1)
     return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
                      np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,
                      nominal.consts(), cc,
                      np.array(noise.std if noise is not None else (0.0,) * 5, dtype=float),
-                     noise.seed if noise is not None else 0)
+                     noise.seed if noise is not None else 0, delay, timing)
 
 
 def payload_phases(plant: Plant, payloads, period: float):
@@ -77,14 +85,13 @@ def payload_phases(plant: Plant, payloads, period: float):
     mass stay on the x axis), the identity otherwise."""
     eye = [1.0, 0.0, 0.0, 1.0]
     steps, plants, jumps = [0], [plant], [eye]
-    lagging = plant.takes_wheel_speeds and not plant.is_velocity   # speed-held wheels: a landing changes nothing
     for p in sorted(payloads, key=lambda p: p.time_s):
         if p.mass_kg == 0.0:
             continue
         k = int(math.ceil(p.time_s / period - 1e-9))
         before = plant
         plant = plant.with_payload(p.mass_kg, p.offset_m, p.lateral_offset_m, p.inertia_kgm2)
-        jump = landing_jump(before, plant) if p.landing == "at_rest" and not lagging else eye
+        jump = landing_jump(before, plant) if p.landing == "at_rest" and plant.actuator.landing_jumps else eye
         if k == steps[-1]:
             plants[-1] = plant
             a, b = jump, jumps[-1]          # the two landings one after the other: J_new J_old

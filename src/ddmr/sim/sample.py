@@ -149,20 +149,6 @@ def delayed_commands(queue, k, delay, frac, u_r, u_l, u, u_next):
 
 
 @jit_inline
-def delayed_command(queue, k, delay, u_r, u_l, u):
-    """Put sample ``k``'s command into the queue (``delay + 1``, 2) and write the command
-    applied now, the one of ``delay`` samples ago (0 before the first), into ``u`` (2,)."""
-    queue[k % (delay + 1), 0] = u_r
-    queue[k % (delay + 1), 1] = u_l
-    if k >= delay:
-        u[0] = queue[(k - delay) % (delay + 1), 0]
-        u[1] = queue[(k - delay) % (delay + 1), 1]
-    else:
-        u[0] = 0.0
-        u[1] = 0.0
-
-
-@jit_inline
 def log_sample(row, k, period, r, s, info, u, pc):
     """Write sample ``k`` into its log ``row``: the time, the reference ``r``, the kernel state
     ``s``, the controller's ``info``, the applied inputs ``u`` (saturated) and torques, the

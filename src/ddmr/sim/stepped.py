@@ -22,7 +22,7 @@ import numpy as np
 
 from ..control.tracking import N_CTRL_STATE, N_INFO
 from ..model.plant import N_MEASURED, N_STATE, OMEGA, V
-from .sample import delayed_command, diverged, log_blowup, log_sample, measured_at
+from .sample import delayed_commands, diverged, log_blowup, log_sample, measured_at
 
 
 def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn, cc, noise, cpr, delay,
@@ -30,8 +30,8 @@ def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn
     """Fill ``log`` as :func:`ddmr.sim.loop.run_kernel` does, with its sample's own
     functions (measurement, delay queue, log row), the plant stepped by ``backend``;
     returns the rows written (negative for a run that diverged)."""
-    dxc, info, u = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2)
-    queue = np.zeros((delay + 1, 2))
+    dxc, info, u, u_next = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2), np.zeros(2)
+    queue = np.zeros((delay + 2, 2))                # (whole periods of delay only: u_next is u)
     count_r = count_l = 0.0
     backend.reset(z[:N_STATE])
     phase = 0
@@ -51,7 +51,7 @@ def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn
         m = measured_at(s, k, noise[k], cpr, phi_r, phi_l, count_r, count_l, period, pn)
         count_r, count_l = m[N_MEASURED], m[N_MEASURED + 1]
         u_r, u_l = controller_eval(np.array(m[:N_MEASURED]), z[N_STATE:], r, cc, pn, dxc, info)
-        delayed_command(queue, k, delay, u_r, u_l, u)
+        delayed_commands(queue, k, delay, 0.0, u_r, u_l, u, u_next)
         log_sample(log[k], k, period, r, s, info, u, pc)
         if k == n_steps:
             return k + 1

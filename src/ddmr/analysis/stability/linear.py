@@ -63,15 +63,18 @@ class EngineMap:
         from ...sim.kernels import kernels
         ctrl, dist = spec.controller, spec.disturbances
         self.plant, self.period, self.speed, self.substeps = plant, float(period_s), float(speed), int(substeps)
-        if dist.delay_s or dist.measurement_delay_s:
-            raise AnalysisError("disturbances.control_delay_s, measurement_delay_s: the linearisation takes whole "
-                                "samples of actuation delay only (disturbances.control_delay_samples); simulate the "
-                                "others with `ddmr run`")
-        self.delay = int(dist.delay_samples)
-        self.k = self.delay + 1              # the sample the map runs (past the queue's start-up)
-        self.ref = np.tile(_steady_row(speed), (self.k + 2, 1))
+        ref0 = _steady_row(speed)
         run = run_inputs(plant, spec.nominal_plant, ctrl, dataclasses.replace(dist, payloads=()), (),
-                         [0.0, 0.0, 0.0, speed, 0.0] + [0.0] * (plant.n_state - 5), self.ref[0], self.period)
+                         [0.0, 0.0, 0.0, speed, 0.0] + [0.0] * (plant.n_state - 5), ref0, self.period)
+        if run.timing.any():
+            raise AnalysisError("disturbances.control_delay_s, measurement_delay_s, actuator.transport_delay_s: the "
+                                "linearisation takes whole periods of actuation delay only, here "
+                                f"{run.delay + run.timing[0]:.4g} periods of actuation and "
+                                f"{run.timing[1] + run.timing[2]:.4g} of measurement delay; simulate them with "
+                                "`ddmr run`, or make the delays whole periods of actuation")
+        self.delay = run.delay
+        self.k = self.delay + 1              # the sample the map runs (past the queue's start-up)
+        self.ref = np.tile(ref0, (self.k + 2, 1))
         self.run = run
         self.kern = kernels(run.cc)
         self.tab = get_integrator(spec.sim_kwargs["integrator"])
