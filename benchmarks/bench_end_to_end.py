@@ -92,7 +92,11 @@ def main() -> None:
             env["NUMBA_CACHE_DIR"] = str(work / "numba-cache")
             env["DDMR_CACHE_DIR"] = str(work / "ddmr-cache")
             d = measure(["reproduce", "--out", str(work / "cold")], work, env)
-            print(f"cold ddmr reproduce: {d['process_s']:.1f} s (its simulations, compiling included: {d['sim_s']:.1f} s)")
+            w = measure(["reproduce", "--out", str(work / "warm")], work, env)
+            print(f"cold ddmr reproduce: {d['process_s']:.1f} s (its simulations, compiling included: "
+                  f"{d['sim_s']:.1f} s); warm {w['process_s']:.1f} s: cold / warm = {d['process_s'] / w['process_s']:.2f}")
+            c = measure(["compare", str(PAPER), "--controllers", "all", "--out", str(work / "compare")], work, env)
+            print(f"ddmr compare --controllers all, cold after reproduce (every law's kernels): {c['process_s']:.1f} s")
         # the sweep's base: the paper's payload run with the 1 kHz sampled controller (the batch
         # engine's SIMD lanes; a continuous-mode sweep runs run by run)
         (work / "base.toml").write_text(PAPER.read_text().replace('mode = "continuous"', 'mode = "sampled"'))

@@ -7,6 +7,8 @@ where the input changes, so that no input jump ever falls inside a solver step, 
 out at the rows with the solver's dense output.
 """
 
+import math
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -50,6 +52,30 @@ def _piecewise_ivp(plant, t, inputs, *, method="DOP853", rtol=1e-13, atol=1e-14,
 def piecewise_ivp():
     """``piecewise_ivp(plant, t, inputs, method=..., rtol=..., atol=...)`` -> states (n, n_state)."""
     return _piecewise_ivp
+
+
+def _unicycle_ivp(trajectory, law, q0, t_eval):
+    """The unicycle ``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` under the tracking law
+    ``law(e_x, e_y, e_θ, v_r, ω_r) -> (v, ω)`` (robot-frame errors, the heading error wrapped
+    to (-π, π]), solved by scipy to 1e-12 from the pose ``q0``: (3, len(t_eval))."""
+    def rhs(t, q):
+        x, y, th = q
+        xr, yr, thr, vr, wr = trajectory.sample(np.array([t]))[0, :5]
+        ex = math.cos(th) * (xr - x) + math.sin(th) * (yr - y)
+        ey = -math.sin(th) * (xr - x) + math.cos(th) * (yr - y)
+        v, w = law(ex, ey, math.atan2(math.sin(thr - th), math.cos(thr - th)), vr, wr)
+        return [v * math.cos(th), v * math.sin(th), w]
+
+    sol = solve_ivp(rhs, (float(t_eval[0]), float(t_eval[-1])), list(q0), t_eval=t_eval, rtol=1e-12, atol=1e-12,
+                    method="DOP853")
+    assert sol.success, sol.message
+    return sol.y
+
+
+@pytest.fixture(scope="session")
+def unicycle_ivp():
+    """``unicycle_ivp(trajectory, law, q0, t_eval)`` -> the poses (3, n) (:func:`_unicycle_ivp`)."""
+    return _unicycle_ivp
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from ddmr.cli import main
 from ddmr.scenario import build, load_scenario
@@ -30,7 +29,7 @@ def _scenario(tmp_path, extra=""):
     return path
 
 
-def test_the_ideal_closed_loop_is_the_kinematic_one_solved_by_scipy(tmp_path):
+def test_the_ideal_closed_loop_is_the_kinematic_one_solved_by_scipy(tmp_path, unicycle_ivp):
     # unicycle + Kanayama's law (heading term unscaled), written again here, solved to 1e-12
     path = _scenario(tmp_path, '[actuator]\nkind = "velocity"\n')
     text = path.read_text().replace("[controller]\n", '[controller]\nvelocity_loop = "none"\n')
@@ -41,19 +40,11 @@ def test_the_ideal_closed_loop_is_the_kinematic_one_solved_by_scipy(tmp_path):
     assert r.ok
     traj, (kx, ky, kth) = spec.trajectory, (1.5, 100.0, 6.0)
 
-    def rhs(t, q):
-        x, y, th = q
-        xr, yr, thr, vr, wr = traj.sample(np.array([t]))[0, :5]
-        ex = math.cos(th) * (xr - x) + math.sin(th) * (yr - y)
-        ey = -math.sin(th) * (xr - x) + math.cos(th) * (yr - y)
-        eth = math.atan2(math.sin(thr - th), math.cos(thr - th))
-        v = vr * math.cos(eth) + kx * ex
-        w = wr + ky * vr * ey + kth * math.sin(eth)
-        return [v * math.cos(th), v * math.sin(th), w]
-
-    ref = solve_ivp(rhs, (0.0, 3.0), [0.0, -0.1, 0.2], t_eval=r.t_s, rtol=1e-12, atol=1e-12, method="DOP853")
+    ref = unicycle_ivp(traj, lambda ex, ey, eth, vr, wr: (vr * math.cos(eth) + kx * ex,
+                                                          wr + ky * vr * ey + kth * math.sin(eth)),
+                       (0.0, -0.1, 0.2), r.t_s)
     for j, key in enumerate(("x", "y", "theta")):
-        assert np.abs(r.signals[key] - ref.y[j]).max() < 1e-8, key
+        assert np.abs(r.signals[key] - ref[j]).max() < 1e-8, key
     # its Lyapunov function is logged, and it falls (V̇ = −k_x e_x² − (k_θ/k_y) sin² e_θ)
     lyap = r.signals["lyapunov"]
     assert lyap[0] > 0 and np.all(np.diff(lyap) <= 1e-12)

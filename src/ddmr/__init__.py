@@ -9,7 +9,7 @@ The names below are imported on first use (PEP 562), so that ``import ddmr`` and
 command line start without compiling or importing the numerical stack.
 """
 
-import importlib
+from ._lazy import exports
 
 __version__ = "0.1.0"
 #: Whether a first run says on stderr that it compiles the kernels (the command line sets it).
@@ -32,16 +32,4 @@ __all__ = sorted([*_WHERE, "__version__"])
 _SUBPACKAGES = ("analysis", "control", "model", "scenario", "sim", "sweep", "trajectory")
 
 
-def __getattr__(name: str):
-    if name in _SUBPACKAGES:
-        return importlib.import_module(f".{name}", __name__)
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ddmr' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return __all__
+__getattr__, __dir__ = exports(__name__, _WHERE, _SUBPACKAGES)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from ddmr.cli import main
 from ddmr.control import Backstepping, IdealVelocityLoop, PIDVelocity, Ramsete, TrackingController
@@ -28,24 +27,16 @@ def _run(law=Backstepping(), plant=IDEAL, **kw):
                     nominal_plant=IDEAL, **kw)
 
 
-def test_a_continuous_run_is_the_kinematic_closed_loop():
+def test_a_continuous_run_is_the_kinematic_closed_loop(unicycle_ivp):
     # unicycle + KBBC (SPEC §3.1), written again here and solved by scipy to 1e-12
     traj, (k1, k2, k3) = SineThenLine(), (1.5, 100.0, 25.0)
 
-    def rhs(t, q):
-        x, y, th = q
-        xr, yr, thr, vr, wr = traj.sample(np.array([t]))[0, :5]
-        ex = math.cos(th) * (xr - x) + math.sin(th) * (yr - y)
-        ey = -math.sin(th) * (xr - x) + math.cos(th) * (yr - y)
-        eth = math.atan2(math.sin(thr - th), math.cos(thr - th))
-        v = vr * math.cos(eth) + k1 * ex
-        w = wr + k2 * vr * ey + k3 * vr * math.sin(eth)
-        return [v * math.cos(th), v * math.sin(th), w]
-
     r = _run(mode="continuous", substeps=8, duration_s=3.0)
-    ref = solve_ivp(rhs, (0.0, 3.0), [0.0, -0.1, 0.2], t_eval=r.t_s, rtol=1e-12, atol=1e-12, method="DOP853")
+    ref = unicycle_ivp(traj, lambda ex, ey, eth, vr, wr: (vr * math.cos(eth) + k1 * ex,
+                                                          wr + k2 * vr * ey + k3 * vr * math.sin(eth)),
+                       (0.0, -0.1, 0.2), r.t_s)
     for j, key in enumerate(("x", "y", "theta")):
-        assert np.abs(r.signals[key] - ref.y[j]).max() < 1e-8, key
+        assert np.abs(r.signals[key] - ref[j]).max() < 1e-8, key
     # the robot moves at the commands: v and ω are v_c and ω_c (to a rounding)
     assert np.abs(r.signals["v"] - r.signals["v_c"]).max() < 1e-12
     assert np.abs(r.signals["omega"] - r.signals["omega_c"]).max() < 1e-12

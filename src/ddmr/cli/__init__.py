@@ -17,20 +17,17 @@ import contextlib
 import os
 import sys
 
+from .._lazy import exports
 from .common import EXIT_DIVERGED, EXIT_USAGE, UserError
 
 __all__ = ["EXIT_DIVERGED", "EXIT_USAGE", "UserError", "build_parser", "main", "read_inputs_csv"]
 _LAZY = {"build_parser": "parser", "read_inputs_csv": "plant"}
 
 
-def __getattr__(name: str):
-    """The parser and the commands are imported when :func:`main` first needs them (PEP 562):
-    the entry point is in its ``try`` within milliseconds of starting, so that a Ctrl-C at
-    any moment is one line."""
-    if name not in _LAZY:
-        raise AttributeError(f"module 'ddmr.cli' has no attribute {name!r}")
-    import importlib
-    return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+# The parser and the commands are imported when main() first needs them (PEP 562): the
+# entry point is in its `try` within milliseconds of starting, so that a Ctrl-C at any
+# moment is one line.
+__getattr__, _ = exports(__name__, _LAZY)
 
 
 def main(argv: list[str] | None = None) -> int:

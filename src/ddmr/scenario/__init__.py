@@ -5,9 +5,10 @@ schema) imports neither the simulation engine nor numba; a run imports the engin
 starts (:meth:`RunSpec.simulate`).
 """
 
-import importlib
 import sys
 import types
+
+from .._lazy import exports
 
 _WHERE = {"RunSpec": "build", "Scenario": "model", "ScenarioError": "errors", "apply_overrides": "load",
           "build": "build", "load_scenario": "load", "read_toml": "load", "validate_data": "load"}
@@ -16,17 +17,7 @@ __all__ = ["RunSpec", "Scenario", "ScenarioError", "apply_overrides", "build", "
            "read_toml", "validate_data"]
 
 
-def __getattr__(name: str):
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ddmr.scenario' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return __all__
+__getattr__, __dir__ = exports(__name__, _WHERE)
 
 
 class _Package(types.ModuleType):
