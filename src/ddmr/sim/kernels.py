@@ -70,8 +70,8 @@ def kernels(cc) -> dict:
     law's type and caches with ddmr (a law's run compiles only what reads the controller:
     the plant's periods, the metrics and the noise are shared by every law); only the lane
     kernels, which read the constants out of flat rows by the template ``CC0``, are copies
-    for a law other than KBBC (:func:`_lane_copies`), cached apart. For a user's loop or law,
-    copies of every kernel that reaches the controller, cached apart (:func:`cache_dir`): a
+    for a law other than KBBC (:func:`_copied`), cached apart. For a user's loop or law,
+    copies of every kernel that takes the controller, cached apart (:func:`cache_dir`): a
     user's type in the index of ddmr's own cache would make it unreadable to every process
     that has not imported the user's file."""
     from .._jit import ready
@@ -87,19 +87,22 @@ def kernels(cc) -> dict:
         reader = strided_reader(cc, lanes.LANES, given=kind_leaves(cc), name="read_cc")
         overrides = {"CC0": cc, "read_cc": reader}
         law, loop = tracking_of(cc.track), loop_of(cc.loop)
-        if law.builtin and loop.builtin:
-            made = copies(_lane_copies(_specialised(), overrides), overrides=overrides, cache_dir=cache_dir(law))
-            _COPIES[key] = {**_specialised(), **made}
-        else:
-            _COPIES[key] = copies(_specialised(), overrides=overrides, cache_dir=cache_dir(loop, law))
+        users = not (law.builtin and loop.builtin)
+        made = copies(_copied(_specialised(), overrides, users=users), overrides=overrides,
+                      cache_dir=cache_dir(loop, law) if users else cache_dir(law))
+        _COPIES[key] = {**_specialised(), **made}
     return _COPIES[key]
 
 
-def _lane_copies(found: dict, overrides: dict) -> dict:
-    """The dispatchers of ``found`` that read a global of ``overrides`` or call one that does
-    (by name): what must be copied for those globals to change."""
+def _copied(found: dict, overrides: dict, *, users: bool) -> dict:
+    """The dispatchers of ``found`` to copy: those that read a global of ``overrides`` (the
+    lane kernels' template), with ``users`` those that take the controller's constants
+    (a parameter ``cc``: compiled for a user's type), and every one that calls one of those
+    (by name). The others (the plant's periods, the metrics, the noise) never see the
+    controller and stay ddmr's own, compiled and cached once for every controller."""
     names = {n: set(d.py_func.__code__.co_names) for n, d in found.items()}
-    need = {n for n, used in names.items() if used & set(overrides)}
+    takes_cc = {n for n, d in found.items() if "cc" in d.py_func.__code__.co_varnames[:d.py_func.__code__.co_argcount]}
+    need = {n for n, used in names.items() if used & set(overrides)} | (takes_cc if users else set())
     grew = True
     while grew:
         more = {n for n, used in names.items() if n not in need and used & need}
