@@ -106,6 +106,7 @@ _W = layout(
 _S, _U, _PC, _XC, _PN, _NZ, _CNT, _PE, _UMAX, _LIVE, _BAD, _CMD, _PHASE, _WIN, _ACC, _TOT, _CC = (
     _W[k] for k in ("S", "U", "PC", "XC", "PN", "NZ", "CNT", "PE", "UMAX", "LIVE", "BAD", "CMD", "PHASE", "WIN",
                     "ACC", "TOT", "CC"))
+assert _TOT == _ACC + N_ACC      # (a diverged lane's sums and totals are copied as one block)
 
 
 # Templates of the tuples read from the lanes. ``CC0`` has the type of the controller
@@ -253,6 +254,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
     w = np.zeros((_CC + cc_rows.shape[1]) * LANES)
     phase = np.zeros(LANES, dtype=np.int64)
     queue = np.zeros((LANES, delay + 1, 2))
+    frozen = np.zeros((LANES, 1 + N_ACC + N_STATE - ENERGY))    # a diverged lane's samples, sums, totals
     noisy = False
     for l in range(nl):
         noisy = noisy or noise_std[lo + l].sum() > 0.0
@@ -313,9 +315,11 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
         _lanes_check(w)
         for l in range(nl):
             if w[_LIVE * LANES + l] > 0.0 and w[_BAD * LANES + l] > 0.0:
-                # the metrics of samples 0 .. k, as the single-run engine's of a run that diverged
-                metrics_finish(w, _ACC * LANES + l, LANES, k + 1, period, actuator == ACTUATOR_DC,
-                               w, _TOT * LANES + l, LANES, phase_steps[lo + l], out[lo + l])
+                # its sums and totals of samples 0 .. k, for its metrics at the end (as the
+                # single-run engine's of a run that diverged)
+                frozen[l, 0] = k + 1
+                for j in range(N_ACC + N_STATE - ENERGY):
+                    frozen[l, 1 + j] = w[(_ACC + j) * LANES + l]
                 w[_LIVE * LANES + l] = 0.0      # the lane idles at rest from now on
                 for j in range(N_STATE):
                     w[(_S + j) * LANES + l] = 0.0
@@ -329,6 +333,9 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
         if ok[lo + l]:
             metrics_finish(w, _ACC * LANES + l, LANES, n_steps + 1, period, actuator == ACTUATOR_DC,
                             w, (_S + ENERGY) * LANES + l, LANES, phase_steps[lo + l], out[lo + l])
+        else:
+            metrics_finish(frozen[l], 1, 1, int(frozen[l, 0]), period, actuator == ACTUATOR_DC,
+                           frozen[l], 1 + N_ACC, 1, phase_steps[lo + l], out[lo + l])
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
