@@ -101,7 +101,10 @@ def _copied(found: dict, overrides: dict, *, users: bool) -> dict:
     (by name). The others (the plant's periods, the metrics, the noise) never see the
     controller and stay ddmr's own, compiled and cached once for every controller."""
     names = {n: set(d.py_func.__code__.co_names) for n, d in found.items()}
-    takes_cc = {n for n, d in found.items() if "cc" in d.py_func.__code__.co_varnames[:d.py_func.__code__.co_argcount]}
+    def params(d):
+        code = d.py_func.__code__
+        return code.co_varnames[:code.co_argcount]
+    takes_cc = {n for n, d in found.items() if "cc" in params(d)}
     need = {n for n, used in names.items() if used & set(overrides)} | (takes_cc if users else set())
     grew = True
     while grew:

@@ -113,7 +113,8 @@ def analyze(spec, *, speed_m_s: float | None = None, search_period: bool = True)
             entry["period"] = largest_stable_period(spec, v, plant=plant)
         phases.append(entry)
     worst = max(phases, key=lambda e: e["spectral_radius"])
-    return dict(speed_m_s=v, control_period_s=T, delay_samples=int(spec.disturbances.timing(T, spec.plant.actuator.transport_delay_s)[0]),
+    delay = int(spec.disturbances.timing(T, spec.plant.actuator.transport_delay_s)[0])   # (the actuator's too)
+    return dict(speed_m_s=v, control_period_s=T, delay_samples=delay,
                 mode_simulated=spec.sim_kwargs["mode"], controller=spec.controller.label,
                 spectral_radius=worst["spectral_radius"], verdict=worst["verdict"], phases=phases)
 

@@ -102,7 +102,8 @@ def draw_figures(directory: Path, per_loop: dict, traces: dict, sweep: Sweep, co
         fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6))
         for ax, metric in zip(axes, ("max_position_error_late_m", "e_y_rms")):
             for loop, m in per_loop.items():
-                ax.plot(x, np.where(m["ok"][pick], m[metric][pick], np.nan), ".", ms=3, alpha=0.6, label=f"{law} + {loop_title(loop)}")
+                y = np.where(m["ok"][pick], m[metric][pick], np.nan)      # the runs that completed
+                ax.plot(x, y, ".", ms=3, alpha=0.6, label=f"{law} + {loop_title(loop)}")
             ax.set_xlabel(key)
             ax.set_ylabel(f"{metric} [{METRIC_UNITS.get(metric, '-')}]")
             ax.grid(True, alpha=0.3)
