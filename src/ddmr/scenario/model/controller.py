@@ -27,6 +27,19 @@ def _allow_code(info: ValidationInfo) -> bool:
     return bool((info.context or {}).get("allow_code", True))
 
 
+def _part(v: str, info: ValidationInfo, resolve) -> str:
+    """A part's name, or a user's ``FILE.py:CLASS`` made absolute; ``resolve(v, base_dir)``
+    imports it, except where the context says ``allow_code = False`` (reading results): then
+    only the form of ``FILE.py:CLASS`` is checked."""
+    from ...control.user import absolute_spec, check_spec
+    base = Path((info.context or {}).get("base_dir", "."))
+    if ":" in v and not _allow_code(info):
+        check_spec(v)
+    else:
+        resolve(v, base)
+    return absolute_spec(v, base)
+
+
 def _plain_data(where: str, node, depth: int) -> None:
     """``ValueError`` naming the key unless ``node`` is plain data: finite numbers, strings,
     booleans, and tables and lists of them, nested at most 3 levels."""
@@ -64,13 +77,8 @@ class _ControllerBase(Section):
     @classmethod
     def _known_tracking(cls, v, info: ValidationInfo):
         """A tracking law's name, or a user's ``FILE.py:CLASS`` (as :meth:`_known_loop`)."""
-        from ...control.user import absolute_spec, check_spec, resolve_tracking
-        base = Path((info.context or {}).get("base_dir", "."))
-        if ":" in v and not _allow_code(info):
-            check_spec(v)
-        else:
-            resolve_tracking(v, base)
-        return absolute_spec(v, base)
+        from ...control.user import resolve_tracking
+        return _part(v, info, resolve_tracking)
 
     @field_validator("velocity_loop")
     @classmethod
@@ -79,13 +87,8 @@ class _ControllerBase(Section):
         the resolved scenario, a run's results and a sweep's workers find the file). Where
         the context says ``allow_code = False`` (reading results), a user's file is never
         imported: only the form of ``FILE.py:CLASS`` is checked."""
-        from ...control.user import absolute_spec, check_spec, resolve_loop
-        base = Path((info.context or {}).get("base_dir", "."))
-        if ":" in v and not _allow_code(info):
-            check_spec(v)
-        else:
-            resolve_loop(v, base)
-        return absolute_spec(v, base)
+        from ...control.user import resolve_loop
+        return _part(v, info, resolve_loop)
 
     def _users(self) -> str:
         """``velocity_loop = ...`` and/or ``tracking = ...``: the user's parts that run, for messages."""
