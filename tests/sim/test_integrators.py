@@ -9,12 +9,14 @@ changes (tests/conftest.py), so neither solver ever steps across a jump.
 
 import math
 
+import numba
 import numpy as np
 import pytest
 
 import ddmr
 from ddmr.model import Payload, Plant
 from ddmr.sim import INTEGRATORS
+from ddmr.sim.integrators import rk_combine, rk_update, tuple_step
 
 # 2 s, eight 0.25 s levels exciting both channels (common and differential), one beyond the
 # 12 V supply (15 V: saturated), one at zero.
@@ -119,6 +121,42 @@ def test_tableau_order_conditions(name):
         assert any(abs(lhs - rhs) > 1e-3 for lhs, rhs in conditions[tab.order + 1])
     # the engine samples the reference on a half-step grid
     assert set(np.round(2 * c, 12)) <= {0.0, 1.0, 2.0}
+
+
+@numba.njit(inline="always")
+def _pendulum(s, g, c):
+    """A damped pendulum with a drive: nonlinear, and every entry feeds the others."""
+    return (s[1], -g * math.sin(s[0]) - c * s[1] + 0.3 * s[2], -0.5 * s[2] + s[0] * s[1])
+
+
+@numba.njit
+def _array_step(s, g, c, h, a, b):
+    """The tableau step on arrays, as the single-run loop takes it."""
+    stages, tmp = np.empty((b.shape[0], 3)), np.empty(3)
+    for i in range(b.shape[0]):
+        rk_combine(s, h, a[i], stages, i, 3, tmp)
+        d = _pendulum(tmp, g, c)
+        for m in range(3):
+            stages[i, m] = d[m]
+    rk_update(s, h, b, stages, 3)
+
+
+@pytest.mark.parametrize("name", sorted(INTEGRATORS))
+def test_the_tuple_step_is_the_tableau_step_bit_for_bit(name):
+    """:func:`tuple_step` writes out each tableau's step: the same bits as the array form,
+    over many states and steps, and a different result for every other tableau."""
+    tab = INTEGRATORS[name]
+    step = tuple_step("step", tab, _pendulum, 3, "g, c")
+    rng = np.random.default_rng(5)
+    for s0 in rng.normal(scale=2.0, size=(50, 3)):
+        h = float(rng.uniform(1e-3, 0.2))
+        arr = s0.copy()
+        _array_step(arr, 9.81, 0.4, h, tab.a, tab.b)
+        assert step((s0[0], s0[1], s0[2]), 9.81, 0.4, h) == tuple(arr)
+        for other in set(INTEGRATORS) - {name}:
+            o = s0.copy()
+            _array_step(o, 9.81, 0.4, h, INTEGRATORS[other].a, INTEGRATORS[other].b)
+            assert not np.array_equal(o, arr)
 
 
 def test_unknown_integrator_is_rejected():

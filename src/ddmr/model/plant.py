@@ -39,6 +39,7 @@ from .params import MotorParams, RobotParams
 from .state import (BRAKE, COPPER, ENERGY, FRICTION, GEAR, I_L, I_PEAK, I_R, I_SQ, KERNEL_STATE,  # noqa: F401
                     N_MEASURED, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS, STATE_UNITS, SUPPLY_LOSS, TAU_PEAK,
                     TAU_SQ, THETA, TOTAL_LABELS, V, X, Y, StateVar, state_function)
+from ..sim.integrators import INTEGRATORS, tuple_step
 from .velocity_lag import ACTUATOR_VELOCITY_LAG, VelocityLag, lag_rates
 
 class PlantConsts(NamedTuple):
@@ -276,12 +277,7 @@ def plant_rates(s, u_r, u_l, c):
 
 _velocity_rates = state_function("_velocity_rates", "xk, yk, thk, vk", "xk, yk, thk, 0.0, 0.0, 0.0, 0.0, vk"
                              + ", 0.0" * (N_STATE - 8))
-_stage = state_function("_stage", "y, h, k", ", ".join(f"y[{j}] + h * k[{j}]" for j in range(N_STATE)))
-_scaled = state_function("_scaled", "a, k", ", ".join(f"a * k[{j}]" for j in range(N_STATE)))
 _tuple = state_function("_tuple", "s", ", ".join(f"s[{j}]" for j in range(N_STATE)))
-_B1, _B2 = 1.0 / 6.0, 1.0 / 3.0
-_rk4_sum = state_function("_rk4_sum", "k1, k2, k3, k4", ", ".join(
-    f"_B1 * k1[{j}] + _B2 * k2[{j}] + _B2 * k3[{j}] + _B1 * k4[{j}]" for j in range(N_STATE)), _B1=_B1, _B2=_B2)
 
 
 @jit_inline
@@ -310,20 +306,12 @@ def track_peaks(s, u_r, u_l, c):
         s[TAU_PEAK + j] = max(s[TAU_PEAK + j], p[j])
 
 
-@jit_inline
-def plant_rk4_step(s, u_r, u_l, c, h):
-    """One classical RK4 step [s] of the plant alone, the command held; ``s`` and the
-    result are N_STATE-tuples (the peaks not yet raised: :func:`peaks`).
-
-    The same floating-point operations, in the same order, as the generic Butcher-tableau
-    step of :mod:`ddmr.sim.integrators` with ``"rk4"`` (``tests/model`` checks it bit for
-    bit), on scalars, so that a loop over runs vectorises.
-    """
-    k1 = plant_rates(s, u_r, u_l, c)
-    k2 = plant_rates(_stage(s, h, _scaled(0.5, k1)), u_r, u_l, c)
-    k3 = plant_rates(_stage(s, h, _scaled(0.5, k2)), u_r, u_l, c)
-    k4 = plant_rates(_stage(s, h, k3), u_r, u_l, c)
-    return _stage(s, h, _rk4_sum(k1, k2, k3, k4))
+#: ``plant_rk4_step(s, u_r, u_l, c, h)``: one classical RK4 step [s] of the plant alone, the
+#: command held; ``s`` and the result are N_STATE-tuples (the peaks not yet raised:
+#: :func:`peaks`). Generated from the ``"rk4"`` tableau that the single-run loop steps with
+#: (:func:`ddmr.sim.integrators.tuple_step`: the same operations, ``tests/model`` checks
+#: it bit for bit), on scalars, so that a loop over runs vectorises.
+plant_rk4_step = tuple_step("plant_rk4_step", INTEGRATORS["rk4"], plant_rates, N_STATE, "u_r, u_l, c")
 
 
 def plant_derivative(state, u, plant: Plant) -> np.ndarray:
