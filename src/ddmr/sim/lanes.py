@@ -5,8 +5,6 @@ metrics; run by run through the single-run loop (:func:`batch_kernel`), or in gr
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._jit import jit, jit_inline, njit, numba
@@ -14,10 +12,11 @@ from .._layout import kind_leaves, layout, strided_reader, unflatten
 from ..control.backstepping import tracking_errors
 from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.motor import saturate
-from ..model.plant import (ACTUATOR_DC, ACTUATOR_VELOCITY, ENERGY, N_STATE, OMEGA, TAU_PEAK, TOTAL_LABELS, V, Plant,
-                           PlantConsts, commanded_velocity, peaks, plant_rk4_step)
+from ..model.plant import (ACTUATOR_DC, ENERGY, N_STATE, OMEGA, TAU_PEAK, TOTAL_LABELS, V, Plant, PlantConsts, peaks,
+                           plant_rk4_step)
 from .loop import run_kernel
-from .sample import COLUMN, LOG_LABELS, diverged, draw_noise, phase_consts, sample_step
+from .sample import (COLUMN, LOG_LABELS, advance_controller, delayed_commands, draw_noise, held_velocity, landed,
+                     next_phase, phase_consts, run_diverged, sample_step)
 from .streaming import N_ACC, metrics_add, metrics_finish, metrics_reset, position_error, series_metrics
 
 _N_LOG = len(LOG_LABELS)
@@ -95,7 +94,6 @@ _W = layout(
     UMAX=1,                 # supply (or torque) limit of the run, for the saturation metric
     LIVE=1,                 # 1 while the run has not diverged
     BAD=1,                  # 1 where the state just left its bounds
-    CMD=2,                  # this sample's raw command, before the delay queue
     PHASE=1,                # the payload phase (0 before the first landing)
     WIN=2,                  # metric settings: late window start [s], capture radius [m]
     ACC=N_ACC,              # running metric sums
@@ -103,8 +101,8 @@ _W = layout(
     CC=0)                   # controller constants, last: their size is the controller's
 
 
-_S, _U, _PC, _XC, _PN, _NZ, _CNT, _PE, _UMAX, _LIVE, _BAD, _CMD, _PHASE, _WIN, _ACC, _TOT, _CC = (
-    _W[k] for k in ("S", "U", "PC", "XC", "PN", "NZ", "CNT", "PE", "UMAX", "LIVE", "BAD", "CMD", "PHASE", "WIN",
+_S, _U, _PC, _XC, _PN, _NZ, _CNT, _PE, _UMAX, _LIVE, _BAD, _PHASE, _WIN, _ACC, _TOT, _CC = (
+    _W[k] for k in ("S", "U", "PC", "XC", "PN", "NZ", "CNT", "PE", "UMAX", "LIVE", "BAD", "PHASE", "WIN",
                     "ACC", "TOT", "CC"))
 assert _TOT == _ACC + N_ACC      # (a diverged lane's sums and totals are copied as one block)
 
@@ -178,10 +176,11 @@ def _set_rows(w, row, l, values):
 
 
 @jit_inline
-def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind, tkind):
-    """Every lane at sample ``k``: measurement, controller (the command into ``_CMD``, and
-    into ``_U`` at once without delay; zero for a lane that diverged), then the sample into
-    the running metric sums, with the held command of ``_U`` and the errors of the true pose."""
+def _lanes_sample(w, queue, k, ref, cpr, period, delay, actuator, kind, tkind):
+    """Every lane at sample ``k``: measurement, controller, the command through the delay
+    ``queue`` (lane ``l``'s ring from row ``l (delay + 2)``; zero for a lane that diverged)
+    into ``_U``, then the sample into the running metric sums, with that held command and
+    the errors of the true pose."""
     t = k * period
     for l in range(LANES):
         s = _lane_state(w, _S, l)
@@ -193,18 +192,12 @@ def _lanes_sample(w, k, ref, cpr, period, delay, actuator, kind, tkind):
                                                   period, pn, pc, xc, ref, _lane_controller(w, _CC, l, kind, tkind))
         w[_CNT * LANES + l] = c_r
         w[(_CNT + 1) * LANES + l] = c_l
-        for j in range(N_CTRL_STATE):
-            w[(_XC + j) * LANES + l] = xc[j] + period * d[j]
+        advance_controller(w, _XC * LANES + l, LANES, xc, d, period)
         live = _lane(w, _LIVE, l)
-        w[_CMD * LANES + l] = live * u_r
-        w[(_CMD + 1) * LANES + l] = live * u_l
-        if delay == 0:
-            w[_U * LANES + l] = live * u_r
-            w[(_U + 1) * LANES + l] = live * u_l
-        h_r = _lane(w, _U, l)
-        h_l = _lane(w, _U + 1, l)
-        if actuator == ACTUATOR_VELOCITY:           # ideal velocity: the body moves as commanded
-            w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l] = commanded_velocity(h_r, h_l, pc)
+        h_r, h_l, _, _ = delayed_commands(queue, l * (delay + 2), k, delay, 0.0, live * u_r, live * u_l)
+        w[_U * LANES + l] = h_r
+        w[(_U + 1) * LANES + l] = h_l
+        w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l] = held_velocity(s[V], s[OMEGA], h_r, h_l, pc)
         _raise_peaks(w, l, peaks(s, h_r, h_l, pc))
         for j in range(N_STATE - ENERGY):
             w[(_TOT + j) * LANES + l] = w[(_S + ENERGY + j) * LANES + l]
@@ -238,9 +231,9 @@ def _lanes_rk4(w, actuator, h):
 
 @jit_inline
 def _lanes_check(w):
-    """``_BAD`` = 1 for every lane whose state left its bounds (:func:`ddmr.sim.engine._diverged`)."""
+    """``_BAD`` = 1 for every lane whose run left its bounds (:func:`ddmr.sim.sample.run_diverged`)."""
     for l in range(LANES):
-        bad = diverged(_lane_state(w, _S, l)) or not math.isfinite(_lane(w, _XC, l))
+        bad = run_diverged(_lane_state(w, _S, l), _lane(w, _XC, l))
         w[_BAD * LANES + l] = 1.0 if bad else 0.0
 
 
@@ -253,7 +246,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
     n_phase = phase_steps.shape[1]
     w = np.zeros((_CC + cc_rows.shape[1]) * LANES)
     phase = np.zeros(LANES, dtype=np.int64)
-    queue = np.zeros((LANES, delay + 1, 2))
+    queue = np.zeros((LANES * (delay + 2), 2))     # each lane's ring of commands (delayed_commands)
     frozen = np.zeros((LANES, 1 + N_ACC + N_STATE - ENERGY))    # a diverged lane's samples, sums, totals
     noisy = False
     for l in range(nl):
@@ -273,37 +266,27 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
             _set_rows(w, _XC, l, z0[i, N_STATE:])
             if noise_std[i].sum() > 0.0:
                 draw_noise(noise_std[i], noise_seed[i], noise[l])
-    next_phase = 0                        # the next control step at which some lane's plant changes
+    next_event = 0                        # the next control step at which some lane's plant changes
     for k in range(n_steps + 1):
-        if k >= next_phase:
-            next_phase = n_steps + 2
+        if k >= next_event:
+            next_event = n_steps + 2
             for l in range(nl):
                 i = lo + l
-                while phase[l] + 1 < n_phase and k >= phase_steps[i, phase[l] + 1]:
-                    phase[l] += 1
-                    _set_rows(w, _PC, l, phases[i, phase[l]])
-                    w[_PHASE * LANES + l] = float(phase[l])
-                    v, om = w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l]   # a landing from rest
-                    j4 = jumps[i, phase[l]]
-                    w[(_S + V) * LANES + l] = j4[0] * v + j4[1] * om
-                    w[(_S + OMEGA) * LANES + l] = j4[2] * v + j4[3] * om
+                p = next_phase(phase[l], k, phase_steps[i])
+                if p != phase[l]:           # (the lanes visit every sample: the phase starts at k)
+                    phase[l] = p
+                    _set_rows(w, _PC, l, phases[i, p])
+                    w[_PHASE * LANES + l] = float(p)
+                    w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l] = landed(
+                        w[(_S + V) * LANES + l], w[(_S + OMEGA) * LANES + l], jumps[i, p])
                 if phase[l] + 1 < n_phase:
-                    next_phase = min(next_phase, phase_steps[i, phase[l] + 1])
+                    next_event = min(next_event, phase_steps[i, phase[l] + 1])
         if noisy:
             for l in range(nl):
                 _set_rows(w, _NZ, l, noise[l, k])
-        if delay > 0:        # the held command was computed `delay` samples ago (as run_kernel's queue)
-            slot_out = (k - delay) % (delay + 1)
-            for l in range(LANES):
-                w[_U * LANES + l] = queue[l, slot_out, 0] if k >= delay else 0.0
-                w[(_U + 1) * LANES + l] = queue[l, slot_out, 1] if k >= delay else 0.0
         r = ref[k]
-        _lanes_sample(w, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, kind, tkind)
-        if delay > 0:
-            slot_in = k % (delay + 1)
-            for l in range(LANES):
-                queue[l, slot_in, 0] = w[_CMD * LANES + l]
-                queue[l, slot_in, 1] = w[(_CMD + 1) * LANES + l]
+        _lanes_sample(w, queue, k, (r[0], r[1], r[2], r[3], r[4], r[5], r[6]), cpr, period, delay, actuator, kind,
+                      tkind)
         if k % trace_every == 0 and k // trace_every < traces.shape[1]:
             for l in range(nl):
                 if w[_LIVE * LANES + l] > 0.0:
@@ -327,7 +310,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
                     w[(_XC + j) * LANES + l] = 0.0
                 w[_U * LANES + l] = 0.0
                 w[(_U + 1) * LANES + l] = 0.0
-                queue[l] = 0.0
+                queue[l * (delay + 2):(l + 1) * (delay + 2)] = 0.0
     for l in range(nl):
         ok[lo + l] = w[_LIVE * LANES + l] > 0.0
         if ok[lo + l]:

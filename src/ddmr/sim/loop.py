@@ -6,16 +6,14 @@ payload phases and the plant-rate log. Its per-sample parts are :mod:`ddmr.sim.s
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._jit import jit, jit_inline
 from ..control.tracking import N_CTRL_STATE, N_INFO
-from ..model.plant import ACTUATOR_VELOCITY, N_MEASURED, N_STATE, OMEGA, V, commanded_velocity, plant_rhs, track_peaks
+from ..model.plant import N_MEASURED, N_STATE, OMEGA, V, plant_rhs, track_peaks
 from .integrators import rk_combine, rk_update
-from .sample import (delayed_commands, diverged, fine_row, land, log_blowup, log_sample, measurement_buffer,
-                     phase_consts, plant_step, sample_step)
+from .sample import (advance_controller, delayed_commands, fine_row, held_velocity, land, log_blowup, log_sample,
+                     measurement_buffer, next_phase, phase_consts, plant_step, run_diverged, sample_step)
 from .signals import FINE_LABELS
 
 
@@ -201,8 +199,9 @@ def run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous,
     phase = 0
     pc = phase_consts(phases[0])
     for k in range(k0, min(k1, n_steps + 1)):
-        while phase + 1 < phase_step.shape[0] and k >= phase_step[phase + 1]:
-            phase += 1
+        p = next_phase(phase, k, phase_step)
+        if p != phase:
+            phase = p
             pc = phase_consts(phases[phase])
             if k == phase_step[phase]:      # the landing itself (not a segment resuming past it)
                 land(z, jumps[phase])
@@ -216,9 +215,8 @@ def run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous,
             u_r, u_l = _sample(seen, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
         else:
             u_r, u_l = _sample(s, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
-        delayed_commands(queue, k, delay, frac, u_r, u_l, u, u_next)
-        if pc.actuator == ACTUATOR_VELOCITY:         # ideal velocity: the body moves as commanded
-            z[V], z[OMEGA] = commanded_velocity(u[0], u[1], pc)
+        u[0], u[1], u_next[0], u_next[1] = delayed_commands(queue, 0, k, delay, frac, u_r, u_l)
+        z[V], z[OMEGA] = held_velocity(z[V], z[OMEGA], u[0], u[1], pc)
         track_peaks(s, u[0], u[1], pc)
         log_sample(log[k], k, period, r, s, info, u, pc)
         if fine.shape[0] > 1:
@@ -229,14 +227,13 @@ def run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous,
             _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u,
                                 no_noise, no_counts, fine)
         else:
-            for m in range(N_CTRL_STATE):
-                z[N_STATE + m] += period * dxc[m]
+            advance_controller(z, N_STATE, 1, z[N_STATE:], dxc, period)
             if events:
                 _plant_period_events(s, u, u_next, t_switch, t_capture, mbuf[(k + 1) % n_buf], pc, h, a, b,
                                      stages, tmp, substeps, fine, k * substeps + 1)
             else:
                 _plant_period(s, u, pc, h, a, b, stages, tmp, substeps, fine, k * substeps + 1)
-        if diverged(z) or not math.isfinite(z[N_STATE]):
+        if run_diverged(z, z[N_STATE]):
             log_blowup(log[k + 1], k + 1, period, z)
             return -(k + 2)
     return k1 if k1 <= n_steps else n_steps + 1

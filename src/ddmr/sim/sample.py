@@ -1,6 +1,7 @@
 """One control sample's compiled parts, the same in every engine: what the controller
-measures (noise, encoders), the delay queue of its commands, the log row, a payload's
-landing, the divergence test, the plant's RK step and the noise draw.
+measures (noise, encoders), the delay queue of its commands, the controller's Euler step,
+an ideal-velocity drive's hold, the log row, the payload phase and its landing, the
+divergence test, the plant's RK step and the noise draw.
 
 The single-run loop (:mod:`ddmr.sim.loop`), the batch engine's lanes (:mod:`ddmr.sim.lanes`)
 and the loop of a plant stepped in Python (:mod:`ddmr.sim.stepped`) are made of these.
@@ -15,12 +16,12 @@ import numpy as np
 from .._jit import jit, jit_inline, njit
 from .._layout import unflatten
 from ..control.backstepping import tracking_errors
-from ..control.tracking import INFO_LABELS, N_INFO, controller_law
+from ..control.tracking import INFO_LABELS, N_CTRL_STATE, N_INFO, controller_law
 from ..model.kinematics import wheel_speeds
 from ..model.motor import saturate
-from ..model.plant import (ACTUATOR_DC, ENERGY, I_R, N_MEASURED, N_STATE, ODO, OMEGA, STATE_BOUNDS, STATE_LABELS,
-                           THETA, TOTAL_LABELS, V, X, Y, Plant, driver_voltages, drive_torques, plant_rhs,
-                           track_peaks, wheel_drive_torques)
+from ..model.plant import (ACTUATOR_DC, ACTUATOR_VELOCITY, ENERGY, I_R, N_MEASURED, N_STATE, ODO, OMEGA,
+                           STATE_BOUNDS, STATE_LABELS, THETA, TOTAL_LABELS, V, X, Y, Plant, commanded_velocity,
+                           driver_voltages, drive_torques, plant_rhs, track_peaks, wheel_drive_torques)
 from ..trajectory.base import REF_LABELS
 from .integrators import rk_combine, rk_update
 
@@ -56,7 +57,11 @@ def _divergence_test():
 diverged = _divergence_test()
 
 
-@jit_inline
+# Compiled once on its own, not inlined into the loops that step the plant (four places in
+# the single-run loop): inlined, the plant's equations were compiled once per place, which
+# took half the single-run kernel's cold compile (49 s of 102 s in the period with events).
+# A call per integrator step costs nothing measurable next to the step's RK stages.
+@jit
 def plant_step(s, u, pc, h, a, b, stages, tmp):
     """One explicit RK step of the plant alone, ``u`` held; updates ``s`` in place."""
     n_st = b.shape[0]
@@ -122,30 +127,68 @@ def measured(s, k, noise, cpr, count_r, count_l, period, pn, pc):
 
 
 @jit_inline
-def delayed_commands(queue, k, delay, frac, u_r, u_l, u, u_next):
-    """A delay of ``delay + frac`` periods (``0 <= frac < 1``): put sample ``k``'s command into
-    the queue (``delay + 2``, 2) and write the command applied from the sample on into ``u``,
-    and the one applied from ``frac`` of the period on into ``u_next`` (2,): the commands of
-    ``delay + 1`` and of ``delay`` samples ago (0 before the first). With ``frac = 0`` both
-    are the one of ``delay`` samples ago."""
+def delayed_commands(queue, base, k, delay, frac, u_r, u_l):
+    """A delay of ``delay + frac`` periods (``0 <= frac < 1``): put sample ``k``'s command
+    ``(u_r, u_l)`` into the ring ``queue[base : base + delay + 2]`` (rows of 2) and return
+    ``(u_R, u_L, u_R⁺, u_L⁺)``: the command applied from the sample on, and the one applied
+    from ``frac`` of the period on; those of ``delay + 1`` and of ``delay`` samples ago (0
+    before the first). With ``frac = 0`` both are the one of ``delay`` samples ago; with no
+    delay at all, the command itself (the ring untouched)."""
+    if delay == 0 and frac == 0.0:
+        return u_r, u_l, u_r, u_l
     m = delay + 2
-    queue[k % m, 0] = u_r
-    queue[k % m, 1] = u_l
+    queue[base + k % m, 0] = u_r
+    queue[base + k % m, 1] = u_l
+    n_r = n_l = 0.0
     if k >= delay:
-        u_next[0] = queue[(k - delay) % m, 0]
-        u_next[1] = queue[(k - delay) % m, 1]
-    else:
-        u_next[0] = 0.0
-        u_next[1] = 0.0
+        n_r = queue[base + (k - delay) % m, 0]
+        n_l = queue[base + (k - delay) % m, 1]
     if frac == 0.0:
-        u[0] = u_next[0]
-        u[1] = u_next[1]
-    elif k >= delay + 1:
-        u[0] = queue[(k - delay - 1) % m, 0]
-        u[1] = queue[(k - delay - 1) % m, 1]
-    else:
-        u[0] = 0.0
-        u[1] = 0.0
+        return n_r, n_l, n_r, n_l
+    if k >= delay + 1:
+        return queue[base + (k - delay - 1) % m, 0], queue[base + (k - delay - 1) % m, 1], n_r, n_l
+    return 0.0, 0.0, n_r, n_l
+
+
+@jit_inline
+def next_phase(phase, k, phase_step):
+    """The payload phase at control step ``k``, from ``phase``: the last ``p`` whose
+    ``phase_step[p]`` is at or before ``k`` (the steps increase; padding past the run's end
+    is never reached)."""
+    while phase + 1 < phase_step.shape[0] and k >= phase_step[phase + 1]:
+        phase += 1
+    return phase
+
+
+@jit_inline
+def landed(v, w, jump):
+    """``(v, ω)`` after a payload lands: ``J (v, ω)`` for the row-major 2 × 2 ``jump`` (4,)
+    (the identity for a landing with the robot; :func:`ddmr.sim.inputs.payload_phases`)."""
+    return jump[0] * v + jump[1] * w, jump[2] * v + jump[3] * w
+
+
+@jit_inline
+def held_velocity(v, w, u_r, u_l, pc):
+    """``(v, ω)`` of the body under the held command: the commanded wheel speeds' for an
+    ideal-velocity drive (the body moves as commanded), ``(v, w)`` as they are otherwise."""
+    if pc.actuator == ACTUATOR_VELOCITY:
+        return commanded_velocity(u_r, u_l, pc)
+    return v, w
+
+
+@jit_inline
+def advance_controller(x, base, stride, xc, d, period):
+    """The controller's states one period on by forward Euler, ``xc + T ẋc``, written into
+    ``x[base + j · stride]`` (``xc`` and ``d`` arrays or tuples of N_CTRL_STATE)."""
+    for j in range(N_CTRL_STATE):
+        x[base + j * stride] = xc[j] + period * d[j]
+
+
+@jit_inline
+def run_diverged(s, xc0):
+    """Whether a closed-loop run left its bounds: the kernel state ``s`` (:func:`diverged`) or
+    the controller's first state ``xc0`` not finite."""
+    return diverged(s) or not math.isfinite(xc0)
 
 
 @jit_inline
@@ -173,9 +216,7 @@ def land(z, jump):
     """A payload lands: ``(v, ω)`` of the kernel state ``z`` (array, in place) become
     ``J (v, ω)`` for the row-major 2 × 2 ``jump`` (4,) (the identity for a landing with the
     robot; :func:`payload_phases`)."""
-    v, w = z[V], z[OMEGA]
-    z[V] = jump[0] * v + jump[1] * w
-    z[OMEGA] = jump[2] * v + jump[3] * w
+    z[V], z[OMEGA] = landed(z[V], z[OMEGA], jump)
 
 
 @jit_inline
@@ -202,7 +243,7 @@ def sample_step(s, k, noise, cpr, count_r, count_l, period, pn, pc, xc, ref, cc)
     return u_r, u_l, d, info, m[8], m[9]
 
 
-@jit_inline
+@jit
 def fine_row(row, t, s, u, pc):
     """One row of the plant-rate log (:data:`FINE_LABELS`) at time ``t`` [s]: the state, the
     wheel torques, the voltages the driver puts on the armatures (the command for torque

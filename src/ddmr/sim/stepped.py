@@ -22,7 +22,8 @@ import numpy as np
 
 from ..control.tracking import N_CTRL_STATE, N_INFO
 from ..model.plant import N_MEASURED, N_STATE, OMEGA, V
-from .sample import delayed_commands, diverged, log_blowup, log_sample, measured_at
+from .sample import (advance_controller, delayed_commands, landed, log_blowup, log_sample, measured_at, next_phase,
+                     run_diverged)
 
 
 def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn, cc, noise, cpr, delay,
@@ -30,39 +31,39 @@ def run_stepped(backend, plants, z, ref, n_steps, period, phase_steps, jumps, pn
     """Fill ``log`` as :func:`ddmr.sim.loop.run_kernel` does, with its sample's own
     functions (measurement, delay queue, log row), the plant stepped by ``backend``;
     returns the rows written (negative for a run that diverged)."""
-    dxc, info, u, u_next = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2), np.zeros(2)
+    dxc, info, u = np.empty(N_CTRL_STATE), np.empty(N_INFO), np.zeros(2)
     queue = np.zeros((delay + 2, 2))                # (whole periods of delay only: u_next is u)
     count_r = count_l = 0.0
     backend.reset(z[:N_STATE])
     phase = 0
     pc = plants[0].consts()
     for k in range(n_steps + 1):
-        while phase + 1 < len(phase_steps) and k >= phase_steps[phase + 1]:
-            phase += 1
+        p = next_phase(phase, k, phase_steps)
+        if p != phase:
+            phase = p
             pc = plants[phase].consts()
             backend.set_robot(plants[phase].robot)
             if k == phase_steps[phase]:      # (diagonal: the scenario refuses a side payload here)
                 backend.scale_velocities(float(jumps[phase, 0]), float(jumps[phase, 3]))
-                z[V] *= jumps[phase, 0]
-                z[OMEGA] *= jumps[phase, 3]
+                z[V], z[OMEGA] = landed(z[V], z[OMEGA], jumps[phase])
         r = ref[k]
         s = z[:N_STATE]
         phi_r, phi_l = backend.wheel_angles()      # the backend's own wheels (they may slip)
         m = measured_at(s, k, noise[k], cpr, phi_r, phi_l, count_r, count_l, period, pn)
         count_r, count_l = m[N_MEASURED], m[N_MEASURED + 1]
         u_r, u_l = controller_eval(np.array(m[:N_MEASURED]), z[N_STATE:], r, cc, pn, dxc, info)
-        delayed_commands(queue, k, delay, 0.0, u_r, u_l, u, u_next)
+        u[0], u[1], _, _ = delayed_commands(queue, 0, k, delay, 0.0, u_r, u_l)
         log_sample(log[k], k, period, r, s, info, u, pc)
         if k == n_steps:
             return k + 1
-        z[N_STATE:] += period * dxc
+        advance_controller(z, N_STATE, 1, z[N_STATE:], dxc, period)
         state = np.array(z[:N_STATE])
         try:
             backend.advance(state, float(u[0]), float(u[1]), period)
         except FloatingPointError:
             state[:] = math.nan
         z[:N_STATE] = state
-        if diverged(z) or not math.isfinite(z[N_STATE]):
+        if run_diverged(z, z[N_STATE]):
             log_blowup(log[k + 1], k + 1, period, z)
             return -(k + 2)
     return n_steps + 1

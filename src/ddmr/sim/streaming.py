@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import math
 
-from .._jit import njit
 import numpy as np
 
-from .._jit import jit_inline
+from .._jit import jit, jit_inline, njit
 from .._layout import layout
 from .._vecmath import fmax
 from ..model.plant import TOTAL_LABELS
@@ -113,7 +112,7 @@ def metrics_add(acc, base, stride, k, t, e_x, e_y, e_th, pos_err, u_r, u_l, u_ma
     acc[base + _A_TPREV * stride] = t
 
 
-@jit_inline
+@jit
 def metrics_finish(acc, base, stride, n, period, dc, tot, tbase, tstride, landing, out):
     """:data:`METRIC_KEYS` of a completed run of ``n`` samples into ``out``; NaN for none.
     ``tot[tbase + j * tstride]``: the run's totals at its last sample (:data:`TOTAL_LABELS`,
