@@ -27,8 +27,9 @@ A velocity loop makes the body velocities ``(v, ω)`` follow the kinematic law's
 * optionally :meth:`VelocityLoop.sample_period_limit_s` (the shortest filter time constant
   a sampled loop must not exceed) and :meth:`VelocityLoop.check_plant`.
 
-The engines are specialised on the type of the constants (generated dispatch, inlined:
-ddmr's own loops share one compiled kernel, cached, that branches on which one runs; a
+The engines are specialised on the type of the constants (generated dispatch: ddmr's own
+loops share one compiled kernel, cached, that branches on which one runs and calls each
+loop compiled on its own, inlined only into the batch engine's SIMD lanes; a
 loop from a user's file gets its own copies of the kernels, cached apart under a hash of
 its file, so an edit to it is always seen: :mod:`ddmr.sim.kernels`). ``docs/extending.md`` shows a
 complete example.
@@ -145,8 +146,19 @@ class BuiltinLoops(NamedTuple):
     """The ``Consts`` of whichever of ddmr's own loops runs, in one type: the loop's index in
     registration order and every builtin loop's constants side by side (its own filled, the
     others 0). The loops that ship with ddmr share one compiled kernel, which branches on
-    ``kind`` (passed to the batch kernels as a scalar, so that the branch is the same in
-    every lane): one compilation, cached, instead of one per loop."""
+    ``kind``: one compilation, cached, instead of one per loop. Each loop's functions are
+    compiled once on their own and called from the branch, for every tracking law (not
+    inlined into each law's kernel)."""
+
+    kind: int
+    values: tuple
+
+
+class InlineLoops(NamedTuple):
+    """:class:`BuiltinLoops` as the batch engine's lanes read them: the same numbers, with
+    every loop's functions inlined into the branch (a call per lane would keep the loop
+    over the lanes from vectorising; ``kind`` is passed to them as a scalar, so that the
+    branch is the same in every lane)."""
 
     kind: int
     values: tuple
@@ -184,9 +196,10 @@ class Family:
     on the type of the kernel constants."""
 
     def __init__(self, what: str, base: type, functions: tuple[str, ...], builtin_type, one_type, *,
-                 union: bool = True):
+                 union: bool = True, inline_type=None):
         self.what, self.base, self.functions = what, base, functions
-        self.Builtin, self.One = builtin_type, one_type
+        self.Builtin, self.One, self.Inline = builtin_type, one_type, inline_type
+        self._units: dict = {}
         self.union = union
         self.registry: dict[str, type] = {}
         self.by_consts: dict[type, type] = {}
@@ -264,15 +277,24 @@ class Family:
         values[at:at + n] = [float(v) for v in k]
         return self.Builtin(self.builtin.index(cls), tuple(values))
 
+    def inlined(self, consts):
+        """``consts`` as the lanes read them: :attr:`Inline` for the union of ddmr's own."""
+        if self.Inline is not None and isinstance(consts, self.Builtin):
+            return self.Inline(*consts)
+        return consts
+
+    def _union_of(self, consts) -> bool:
+        return isinstance(consts, self.Builtin) or (self.Inline is not None and isinstance(consts, self.Inline))
+
     def of(self, consts):
         """The class whose kernel constants ``consts`` are."""
-        if isinstance(consts, self.Builtin):
+        if self._union_of(consts):
             return self.builtin[consts.kind]
         return self.by_consts[type(consts.consts)]
 
     def own(self, consts):
         """A part's own ``Consts`` out of what the kernels get."""
-        if isinstance(consts, self.Builtin):
+        if self._union_of(consts):
             cls = self.builtin[consts.kind]
             at, n = self._layout()[cls]
             return cls.Consts(*consts.values[at:at + n])
@@ -280,10 +302,12 @@ class Family:
 
     def dispatch(self, k, fn: str, args: str, result):
         """The compiled dispatch of ``fn`` on the type of ``k``, generated: one call for a
-        user's part, a branch on ``k.kind`` over ddmr's own. ``result(cls)`` is the
+        user's part, a branch on ``k.kind`` over ddmr's own (each a call of its function
+        compiled on its own, :meth:`_unit`; inlined for :attr:`Inline`). ``result(cls)`` is the
         expression returned from ``r``, what ``cls``'s function returned."""
         cls = getattr(k, "instance_class", None)
-        if cls is self.Builtin:
+        called = cls is self.Builtin and self.Inline is not None
+        if cls is self.Builtin or (cls is not None and cls is self.Inline):
             parts = list(self.builtin)
         elif cls is self.One and getattr(k.types[1], "instance_class", None) in self.by_consts:
             parts = [self.by_consts[k.types[1].instance_class]]
@@ -293,8 +317,8 @@ class Family:
         ns: dict[str, Any] = {}
         lines = [f"def f(k, {args}):"]
         for j, part in enumerate(parts):
-            ns[f"F{j}"], ns[f"C{j}"] = getattr(part, fn), part.Consts
-            if cls is self.Builtin:
+            ns[f"F{j}"], ns[f"C{j}"] = self._unit(part, fn) if called else getattr(part, fn), part.Consts
+            if cls is not self.One:
                 at, n = self._layout()[part]
                 own = f"C{j}(" + ", ".join(f"k.values[{at + m}]" for m in range(n)) + ")"
                 lines.append("    else:" if j == len(parts) - 1 else f"    {'if' if j == 0 else 'elif'} k.kind == {j}:")
@@ -306,8 +330,17 @@ class Family:
         exec("\n".join(lines) + "\n", ns)
         return ns["f"]
 
+    def _unit(self, part, fn: str):
+        """``part``'s function ``fn`` compiled on its own (cached with ddmr), to be called:
+        compiled once for every kernel that calls it."""
+        key = (part, fn)
+        if key not in self._units:
+            from .._jit import jit
+            self._units[key] = jit(getattr(part, fn).py_func)       # (numba is imported: a dispatcher)
+        return self._units[key]
 
-LOOPS = Family("velocity loop", VelocityLoop, ("law", "init"), BuiltinLoops, OneLoop)
+
+LOOPS = Family("velocity loop", VelocityLoop, ("law", "init"), BuiltinLoops, OneLoop, inline_type=InlineLoops)
 # Each tracking law is a type of its own to the kernels, not a branch of one union: inlined
 # into the SIMD lanes, a branch over four laws had LLVM compute all four in every lane
 # (a 10,000-run batch 1.5x slower, a cold compile 2-3x longer). The kernels for KBBC are

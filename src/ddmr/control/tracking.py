@@ -24,6 +24,8 @@ _PREV = N_LOOP_STATE
 INFO_LABELS = ("e_x_measured", "e_y_measured", "e_theta_measured", "v_c", "omega_c", "sigma_1", "sigma_2",
                "lyapunov", "command_limited")
 N_INFO = len(INFO_LABELS)
+#: Where :data:`INFO_LABELS` has ``command_limited``.
+LIMITED = INFO_LABELS.index("command_limited")
 
 
 class ControllerConsts(NamedTuple):

@@ -13,6 +13,12 @@ import numpy as np
 from ..model.params import Payload, check_number
 
 
+#: The measured quantities that get noise, in the order of a noise row of the kernels (and
+#: of :attr:`MeasurementNoise.std`): the fields of :class:`MeasurementNoise` that name them.
+NOISE_FIELDS = ("x_m", "y_m", "theta_rad", "v_m_s", "omega_rad_s")
+N_NOISE = len(NOISE_FIELDS)
+
+
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class MeasurementNoise:
     """Zero-mean Gaussian noise added to what the controller measures, fresh every sample.
@@ -35,14 +41,14 @@ class MeasurementNoise:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("x_m", "y_m", "theta_rad", "v_m_s", "omega_rad_s"):
+        for name in NOISE_FIELDS:
             check_number(self, name, nonneg=True)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
             raise ValueError(f"`seed` must be an integer in [0, 2**32 - 1], got {self.seed!r}.")
 
     @property
     def std(self) -> tuple[float, ...]:
-        return (self.x_m, self.y_m, self.theta_rad, self.v_m_s, self.omega_rad_s)
+        return tuple(getattr(self, name) for name in NOISE_FIELDS)
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)

@@ -24,7 +24,7 @@ from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.params import Payload
 from ..model.plant import I_R, N_MEASURED, N_STATE, OMEGA, STATE_BOUNDS, TOTAL_LABELS, V, Plant
 from ..trajectory.base import Trajectory
-from .disturbances import Disturbances
+from .disturbances import N_NOISE, Disturbances
 from .inputs import RunInputs, check_positive, payload_phases, reference_grid, run_inputs  # noqa: F401
 from .integrators import get_integrator
 from .kernels import kernels
@@ -181,7 +181,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     if planner is not None and backend is not None:
         raise ValueError(f"tracking {controller.kinematic.name!r} plans in Python between the compiled "
                          "segments and cannot drive a MuJoCo plant (`backend`); use the reduced model.")
-    noise = np.zeros((n_steps + 1, 5))
+    noise = np.zeros((n_steps + 1, N_NOISE))
     if dist.noise is not None and sum(dist.noise.std) > 0.0:
         draw_noise(np.array(dist.noise.std, dtype=float), dist.noise.seed, noise)
     wall = time.perf_counter()

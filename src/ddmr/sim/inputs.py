@@ -13,7 +13,7 @@ from ..control.tracking import N_CTRL_STATE, ControllerConsts, TrackingControlle
 from ..model.dynamics import inertia_matrix
 from ..model.plant import N_STATE, OMEGA, V, Plant, PlantConsts
 from ..trajectory.base import Trajectory
-from .disturbances import Disturbances
+from .disturbances import N_NOISE, Disturbances
 from .kernels import kernels
 
 
@@ -45,7 +45,7 @@ class RunInputs(NamedTuple):
     plants: list              # the Plant of each phase
     pn: PlantConsts           # the controller's (nominal) model
     cc: ControllerConsts
-    noise_std: np.ndarray     # (5,) measurement noise standard deviations
+    noise_std: np.ndarray     # (N_NOISE,) measurement noise standard deviations
     noise_seed: int
     delay: int                # whole control periods of actuation delay (the disturbance's and the actuator's)
     timing: np.ndarray        # (3,) [actuation fraction, whole measurement periods, measurement fraction]
@@ -73,7 +73,7 @@ def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dis
     return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
                      np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,
                      nominal.consts(), cc,
-                     np.array(noise.std if noise is not None else (0.0,) * 5, dtype=float),
+                     np.array(noise.std if noise is not None else (0.0,) * N_NOISE, dtype=float),
                      noise.seed if noise is not None else 0, delay, timing)
 
 

@@ -69,7 +69,7 @@ def kernels(cc) -> dict:
     For ddmr's own loops and laws, ddmr's own dispatchers, which numba specialises on each
     law's type and caches with ddmr (a law's run compiles only what reads the controller:
     the plant's periods, the metrics and the noise are shared by every law); only the lane
-    kernels, which read the constants out of flat rows by the template ``CC0``, are copies
+    kernels, which read the constants out of flat rows by the templates ``CC0`` and ``RUN_CC0``, are copies
     for a law other than KBBC (:func:`_copied`), cached apart. For a user's loop or law,
     copies of every kernel that takes the controller, cached apart (:func:`cache_dir`): a
     user's type in the index of ddmr's own cache would make it unreadable to every process
@@ -79,13 +79,15 @@ def kernels(cc) -> dict:
     from . import lanes
     ready()
     key = kernel_key(cc)
-    if key == kernel_key(lanes.CC0):
+    if key == kernel_key(lanes.RUN_CC0):
         return _specialised()
     if key not in _COPIES:
         from .._jit import copies
         from .._layout import kind_leaves, strided_reader
-        reader = strided_reader(cc, lanes.LANES, given=kind_leaves(cc), name="read_cc")
-        overrides = {"CC0": cc, "read_cc": reader}
+        from ..control.protocol import LOOPS
+        lane_cc = cc._replace(loop=LOOPS.inlined(cc.loop))
+        reader = strided_reader(lane_cc, lanes.LANES, given=kind_leaves(lane_cc), name="read_cc")
+        overrides = {"CC0": lane_cc, "RUN_CC0": cc, "read_cc": reader}
         law, loop = tracking_of(cc.track), loop_of(cc.loop)
         users = not (law.builtin and loop.builtin)
         made = copies(_copied(_specialised(), overrides, users=users), overrides=overrides,

@@ -10,10 +10,12 @@ import numpy as np
 from .._jit import jit, jit_inline, njit, numba
 from .._layout import kind_leaves, layout, strided_reader, unflatten
 from ..control.backstepping import tracking_errors
-from ..control.tracking import N_CTRL_STATE, TrackingController
+from ..control.protocol import LOOPS
+from ..control.tracking import LIMITED, N_CTRL_STATE, TrackingController
 from ..model.motor import saturate
 from ..model.plant import (ACTUATOR_DC, ENERGY, N_STATE, OMEGA, TAU_PEAK, TOTAL_LABELS, V, Plant, PlantConsts, peaks,
                            plant_rk4_step)
+from .disturbances import N_NOISE
 from .loop import run_kernel
 from .sample import (COLUMN, LOG_LABELS, advance_controller, delayed_commands, draw_noise, held_velocity, landed,
                      next_phase, phase_consts, run_diverged, sample_step)
@@ -50,16 +52,16 @@ def batch_kernel(z0, ref, ref_step, n_steps, substeps, period, continuous, a, b,
                   jumps, pn_rows, cc_rows, noise_std, noise_seed, cpr, delay, timing, dc, u_max, windows, out, ok,
                   trace_every, traces):
     """Any mode and integrator: each run through :func:`ddmr.sim.engine._run_kernel`; the
-    controller constants of run ``i`` are ``cc_rows[i]``, flattened from ``CC0``'s type."""
+    controller constants of run ``i`` are ``cc_rows[i]``, flattened from ``RUN_CC0``'s type."""
     for i in numba.prange(z0.shape[0]):
         log = np.empty((n_steps + 1, _N_LOG))
-        noise = np.zeros((n_steps + 1, 5))
+        noise = np.zeros((n_steps + 1, N_NOISE))
         if noise_std[i].sum() > 0.0:
             draw_noise(noise_std[i], noise_seed[i], noise)
         z = z0[i].copy()
         rows = run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
                            phases[i], phase_steps[i], jumps[i], phase_consts(pn_rows[i]),
-                           unflatten(cc_rows[i], 0, 1, CC0), noise, cpr, delay, timing, log)
+                           unflatten(cc_rows[i], 0, 1, RUN_CC0), noise, cpr, delay, timing, log)
         ok[i] = rows > 0
         good = rows if rows > 0 else -rows - 1        # (a run that diverged: the samples before its blow-up row)
         if good > 0:
@@ -88,7 +90,7 @@ _W = layout(
     PC=N_PC,               # plant constants of the current payload phase
     XC=N_CTRL_STATE,        # controller state
     PN=N_PC,               # the controller's nominal plant constants
-    NZ=5,                   # this sample's measurement noise
+    NZ=N_NOISE,             # this sample's measurement noise
     CNT=2,                  # previous encoder counts
     PE=1,                   # position error of this sample
     UMAX=1,                 # supply (or torque) limit of the run, for the saturation metric
@@ -113,7 +115,10 @@ assert _TOT == _ACC + N_ACC      # (a diverged lane's sums and totals are copied
 _PC0 = Plant().consts()
 
 
-CC0 = TrackingController().consts(Plant())
+RUN_CC0 = TrackingController().consts(Plant())
+
+
+CC0 = RUN_CC0._replace(loop=LOOPS.inlined(RUN_CC0.loop))    # (ddmr's own loops inlined into the lanes)
 
 
 _STATE = (0.0,) * N_STATE
@@ -122,7 +127,7 @@ _STATE = (0.0,) * N_STATE
 _CTRL_STATE = (0.0,) * N_CTRL_STATE
 
 
-_NOISE = (0.0,) * 5
+_NOISE = (0.0,) * N_NOISE
 
 
 @jit_inline
@@ -206,7 +211,7 @@ def _lanes_sample(w, queue, k, ref, cpr, period, delay, actuator, kind, tkind):
         e_x, e_y, e_th = tracking_errors(s[0], s[1], s[2], ref)
         metrics_add(w, _ACC * LANES + l, LANES, k, t, e_x, e_y, e_th, pe,
                      saturate(h_r, pc.u_max), saturate(h_l, pc.u_max),
-                     _lane(w, _UMAX, l), info[8], _lane(w, _PHASE, l), _lane(w, _WIN, l), _lane(w, _WIN + 1, l))
+                     _lane(w, _UMAX, l), info[LIMITED], _lane(w, _PHASE, l), _lane(w, _WIN, l), _lane(w, _WIN + 1, l))
 
 
 @jit_inline
@@ -251,7 +256,7 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
     noisy = False
     for l in range(nl):
         noisy = noisy or noise_std[lo + l].sum() > 0.0
-    noise = np.zeros((nl, n_steps + 1 if noisy else 1, 5))
+    noise = np.zeros((nl, n_steps + 1 if noisy else 1, N_NOISE))
     for l in range(LANES):
         i = lo + min(l, nl - 1)          # spare lanes copy a real run's constants and idle at rest
         _set_rows(w, _PC, l, phases[i, 0])

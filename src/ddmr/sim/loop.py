@@ -11,6 +11,7 @@ import numpy as np
 from .._jit import jit, jit_inline
 from ..control.tracking import N_CTRL_STATE, N_INFO
 from ..model.plant import N_MEASURED, N_STATE, OMEGA, V, plant_rhs, track_peaks
+from .disturbances import N_NOISE
 from .integrators import rk_combine, rk_update
 from .sample import (advance_controller, delayed_commands, fine_row, held_velocity, land, log_blowup, log_sample,
                      measurement_buffer, next_phase, phase_consts, plant_step, run_diverged, sample_step)
@@ -186,7 +187,7 @@ def run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous,
     info = np.empty(N_INFO)
     u = np.empty(2)
     u_next = np.empty(2)
-    no_noise = np.zeros(5)
+    no_noise = np.zeros(N_NOISE)
     no_counts = np.zeros(2)
     frac = timing[0]
     m_delay = int(timing[1])

@@ -23,6 +23,7 @@ from ..model.plant import (ACTUATOR_DC, ACTUATOR_VELOCITY, ENERGY, I_R, N_MEASUR
                            STATE_BOUNDS, STATE_LABELS, THETA, TOTAL_LABELS, V, X, Y, Plant, commanded_velocity,
                            driver_voltages, drive_torques, plant_rhs, track_peaks, wheel_drive_torques)
 from ..trajectory.base import REF_LABELS
+from .disturbances import N_NOISE, NOISE_FIELDS
 from .integrators import rk_combine, rk_update
 
 #: The kernel's log, one row per control sample. ``e_x, e_y, e_theta`` are the tracking
@@ -32,6 +33,9 @@ from .integrators import rk_combine, rk_update
 #: the torques and currents, over every integrator step, which the metrics read).
 LOG_LABELS = (("t",) + REF_LABELS[:5] + STATE_LABELS + INFO_LABELS + ("u_R", "u_L", "tau_R", "tau_L")
                + ("e_x", "e_y", "e_theta") + TOTAL_LABELS)
+
+# a noise row is indexed by the state's own indices (noise[V] is v's)
+assert all(f.startswith(STATE_LABELS[j] + "_") for j, f in enumerate(NOISE_FIELDS))
 
 #: Column of each logged signal.
 COLUMN = {name: j for j, name in enumerate(LOG_LABELS)}
@@ -74,14 +78,15 @@ def plant_step(s, u, pc, h, a, b, stages, tmp):
 
 @jit
 def draw_noise(std, seed, out):
-    """Fill ``out`` (n, 5) with Gaussian noise of standard deviations ``std`` (5,) from ``seed``.
+    """Fill ``out`` (n, N_NOISE) with Gaussian noise of standard deviations ``std`` (N_NOISE,)
+    from ``seed`` (:data:`ddmr.sim.disturbances.NOISE_FIELDS`).
 
     numba's generator (Mersenne Twister, per thread) seeded here, so that every engine,
     in any thread, draws the same numbers for the same seed.
     """
     np.random.seed(seed)
     for k in range(out.shape[0]):
-        for j in range(5):
+        for j in range(N_NOISE):
             out[k, j] = np.random.normal(0.0, 1.0) * std[j]
 
 
@@ -97,13 +102,13 @@ def phase_consts(row):
 @jit_inline
 def measured_at(s, k, noise, cpr, phi_r, phi_l, count_r, count_l, period, pn):
     """What the controller sees at sample ``k`` of the kernel state ``s`` (array or tuple):
-    the state plus the noise row ``noise`` (5 values), with encoder velocities when
+    the state plus the noise row ``noise`` (:data:`ddmr.sim.disturbances.NOISE_FIELDS`), with encoder velocities when
     ``cpr > 0``: the counts of the true wheel angles ``phi_r, phi_l`` [rad] against the
     previous sample's ``count_r, count_l``, turned into ``v, ω`` with the geometry the
     controller believes, ``pn``. Returns the N_MEASURED measured values and this sample's
     two counts."""
-    m_v = s[V] + noise[3]
-    m_w = s[OMEGA] + noise[4]
+    m_v = s[V] + noise[V]
+    m_w = s[OMEGA] + noise[OMEGA]
     c_r = count_r
     c_l = count_l
     if cpr > 0:
@@ -113,9 +118,9 @@ def measured_at(s, k, noise, cpr, phi_r, phi_l, count_r, count_l, period, pn):
         if k > 0:
             w_r = (c_r - count_r) * step / period
             w_l = (c_l - count_l) * step / period
-            m_v = 0.5 * pn.R * (w_r + w_l) + noise[3]
-            m_w = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[4]
-    return (s[0] + noise[0], s[1] + noise[1], s[2] + noise[2], m_v, m_w, s[5], s[6], s[7], c_r, c_l)
+            m_v = 0.5 * pn.R * (w_r + w_l) + noise[V]
+            m_w = 0.5 * pn.R * (w_r - w_l) / pn.L + noise[OMEGA]
+    return (s[X] + noise[X], s[Y] + noise[Y], s[THETA] + noise[THETA], m_v, m_w, s[5], s[6], s[7], c_r, c_l)
 
 
 @jit_inline

@@ -51,7 +51,12 @@ _T_ENERGY, _T_COPPER, _T_GEAR, _T_FRICTION, _T_SUPPLY, _T_BRAKE, _T_TAU_SQ, _T_I
                                     "supply_loss", "brake_energy", "tau_R_sq", "i_R_sq", "tau_R_peak", "i_R_peak"))
 _M = {k: j for j, k in enumerate(METRIC_KEYS)}
 _M_TAU, _M_I, _M_GEAR, _M_WIN = _M["tau_R_peak_nm"], _M["i_R_peak_a"], _M["gear_loss_j"], _M["payload1_max_position_error_m"]
+_M_LATE, _M_CAPTURE, _M_ENERGY, _M_SAT, _M_COPPER, _M_LIM, _M_TV = (_M[k] for k in (
+    "max_position_error_late_m", "capture_time_s", "electrical_energy_j", "supply_saturated_fraction", "copper_loss_j",
+    "command_limited_fraction", "control_total_variation_v_per_s"))
 N_ACC = _ACC["_total"]
+assert METRIC_KEYS[:_ACC["EPREV"]] == tuple(f"e_{e}_{k}" for e in ("x", "y", "theta")
+                                            for k in ("iae", "ise", "itae", "rms", "max"))
 
 
 @jit_inline
@@ -119,15 +124,15 @@ def metrics_finish(acc, base, stride, n, period, dc, tot, tbase, tstride, landin
     taken over every integrator step: the peaks, RMS and energies are the plant's, not the
     samples'); ``landing``: the control step of each payload phase (``landing[0] = 0``;
     unused entries > n)."""
-    for m in range(3):
+    for m in range(3):      # e_x, e_y, e_theta: IAE, ISE, ITAE, RMS, max (METRIC_KEYS' first 15, as ERR)
         for j in range(3):
             out[5 * m + j] = acc[base + (5 * m + j) * stride]
         out[5 * m + 3] = math.sqrt(acc[base + (5 * m + 3) * stride] / n)
         out[5 * m + 4] = acc[base + (5 * m + 4) * stride]
     late = acc[base + _A_LATE * stride]
-    out[15] = late if late >= 0.0 else math.nan
+    out[_M_LATE] = late if late >= 0.0 else math.nan
     last_out = int(acc[base + _A_OUT * stride])
-    out[16] = math.nan if last_out == n - 1 else (last_out + 1) * period
+    out[_M_CAPTURE] = math.nan if last_out == n - 1 else (last_out + 1) * period
     span = (n - 1) * period
     inv_span = 1.0 / span if span > 0.0 else math.nan
     for j in range(2):      # τ_R, τ_L then i_R, i_L: the peak, then the RMS over the run's span
@@ -136,11 +141,11 @@ def metrics_finish(acc, base, stride, n, period, dc, tot, tbase, tstride, landin
         out[_M_I + 2 * j] = tot[tbase + (_T_I_PEAK + j) * tstride] if dc else math.nan
         out[_M_I + 2 * j + 1] = math.sqrt(tot[tbase + (_T_I_SQ + j) * tstride] * inv_span) if dc else math.nan
     energy = tot[tbase + _T_ENERGY * tstride]
-    out[21] = energy if dc else math.nan
-    out[22] = acc[base + _A_SAT * stride] / n
-    out[23] = tot[tbase + _T_COPPER * tstride] if dc else math.nan
-    out[24] = acc[base + _A_LIM * stride] / n
-    out[25] = 0.5 * acc[base + _A_TV * stride] / span if span > 0.0 else math.nan
+    out[_M_ENERGY] = energy if dc else math.nan
+    out[_M_SAT] = acc[base + _A_SAT * stride] / n
+    out[_M_COPPER] = tot[tbase + _T_COPPER * tstride] if dc else math.nan
+    out[_M_LIM] = acc[base + _A_LIM * stride] / n
+    out[_M_TV] = 0.5 * acc[base + _A_TV * stride] / span if span > 0.0 else math.nan
     supply = tot[tbase + _T_SUPPLY * tstride]
     brake = tot[tbase + _T_BRAKE * tstride]
     out[_M_GEAR] = tot[tbase + _T_GEAR * tstride] if dc else math.nan

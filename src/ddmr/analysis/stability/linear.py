@@ -10,6 +10,7 @@ import numpy as np
 
 from ...model.plant import I_L, I_R, N_MEASURED, N_STATE, OMEGA, TAU_PEAK, THETA, V, X, Y
 from ...control.tracking import N_CTRL_STATE
+from ...sim.disturbances import N_NOISE
 
 _SYMMETRIC = (X, V)              # the v channel's physical states (and i_R + i_L)
 _ANTISYMMETRIC = (Y, THETA, OMEGA)
@@ -78,7 +79,7 @@ class EngineMap:
         self.run = run
         self.kern = kernels(run.cc)
         self.tab = get_integrator(spec.sim_kwargs["integrator"])
-        self.noise = np.zeros((self.k + 2, 5))
+        self.noise = np.zeros((self.k + 2, N_NOISE))
         self.log = np.empty((self.k + 2, len(LOG_LABELS)))
         self.fine = np.zeros((1, len(FINE_LABELS)))        # (no plant-rate log)
         self.n = N_STATE + N_CTRL_STATE + 2 * self.delay
