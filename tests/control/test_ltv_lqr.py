@@ -23,7 +23,8 @@ from scipy.linalg import solve_continuous_are
 
 from ddmr.analysis.metrics import run_metrics
 from ddmr.control.ltv_lqr import LTVLQR, _lqr_law, lqr_gains
-from ddmr.control.protocol import TRACKING_REGISTRY, kernel_tracking_consts, tracking_law
+from ddmr.control.dispatch import tracking_law
+from ddmr.control.protocol import TRACKING_REGISTRY, kernel_tracking_consts
 from ddmr.scenario import build, validate_data
 
 LAWS = {

@@ -18,7 +18,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ddmr.analysis.metrics import run_metrics
-from ddmr.control.protocol import kernel_tracking_consts, tracking_law
+from ddmr.control.dispatch import tracking_law
+from ddmr.control.protocol import kernel_tracking_consts
 from ddmr.control.pure_pursuit import PurePursuit, _pp_law, carrot
 from ddmr.scenario import build, validate_data
 

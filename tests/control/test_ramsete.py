@@ -24,7 +24,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ddmr.analysis.metrics import run_metrics
-from ddmr.control.protocol import TRACKING_REGISTRY, kernel_tracking_consts, tracking_law
+from ddmr.control.dispatch import tracking_law
+from ddmr.control.protocol import TRACKING_REGISTRY, kernel_tracking_consts
 from ddmr.control.ramsete import Ramsete, _ramsete_law
 from ddmr.scenario import build, validate_data
 

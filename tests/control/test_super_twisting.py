@@ -23,7 +23,8 @@ import pytest
 import ddmr
 from ddmr import DCMotors, IdealTorque, MotorParams, Plant, RobotParams
 from ddmr.analysis.metrics import run_metrics
-from ddmr.control.protocol import kernel_loop_consts, loop_law
+from ddmr.control.dispatch import loop_law
+from ddmr.control.protocol import kernel_loop_consts
 from ddmr.control.super_twisting import SuperTwistingVelocity, levant_gains
 from ddmr.model import plant_derivative
 from ddmr.model.plant import ACTUATOR_TORQUE

@@ -11,9 +11,10 @@ from .._jit import jit_inline
 from .._vecmath import fmax
 from ..model.plant import OMEGA, V, Plant
 from .backstepping import Backstepping
+from .dispatch import loop_init, loop_law, tracking_law
 from .pid import PIDVelocity
 from .protocol import (N_LOOP_STATE, TRACKING_REGISTRY, TrackingLaw, VelocityLoop, kernel_loop_consts,
-                       kernel_tracking_consts, loop_init, loop_law, tracking_law)
+                       kernel_tracking_consts)
 
 #: The controller's state: the velocity loop's slots, then the previous (limited) v_c, ω_c.
 N_CTRL_STATE = N_LOOP_STATE + 2
