@@ -18,7 +18,7 @@ from .errors import ScenarioError
 from .model import Scenario, auto_duration_s
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class RunSpec:
     """Everything :func:`ddmr.simulate` needs, built from a scenario."""
 
@@ -174,5 +174,6 @@ def build(s: Scenario) -> RunSpec:
         if abs(period / step - round(period / step)) > 1e-9 * (period / step):
             raise ScenarioError([f"plant.timestep_s: {step:g} s does not divide simulation.control_period_s "
                                  f"= {period:g} s into whole MuJoCo steps"])
-    return RunSpec(real, nominal, controller, trajectory, dist, kwargs,
-                   MetricSettings(**s.metrics.model_dump()), backend, log_plant=s.output.log == "plant")
+    return RunSpec(plant=real, nominal_plant=nominal, controller=controller, trajectory=trajectory,
+                   disturbances=dist, sim_kwargs=kwargs, metrics=MetricSettings(**s.metrics.model_dump()),
+                   backend=backend, log_plant=s.output.log == "plant")

@@ -70,11 +70,11 @@ def run_inputs(plant: Plant, nominal: Plant, controller: TrackingController, dis
     if n_steps is not None:
         delay = min(delay, n_steps + 1)
         timing[1] = min(timing[1], n_steps + 1)
-    return RunInputs(z0, np.array([p.consts() for p in plants], dtype=float),
-                     np.array(phase_steps, dtype=np.int64), np.array(jumps, dtype=float), plants,
-                     nominal.consts(), cc,
-                     np.array(noise.std if noise is not None else (0.0,) * N_NOISE, dtype=float),
-                     noise.seed if noise is not None else 0, delay, timing)
+    return RunInputs(z0=z0, phases=np.array([p.consts() for p in plants], dtype=float),
+                     phase_steps=np.array(phase_steps, dtype=np.int64), jumps=np.array(jumps, dtype=float),
+                     plants=plants, pn=nominal.consts(), cc=cc,
+                     noise_std=np.array(noise.std if noise is not None else (0.0,) * N_NOISE, dtype=float),
+                     noise_seed=noise.seed if noise is not None else 0, delay=delay, timing=timing)
 
 
 def payload_phases(plant: Plant, payloads, period: float):
