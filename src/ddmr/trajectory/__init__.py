@@ -1,11 +1,15 @@
-"""Reference trajectories with flatness-based feed-forward (SPEC §2)."""
+"""Reference trajectories with flatness-based feed-forward (SPEC §2).
 
-from .base import REF_LABELS, FlatOutputs, Trajectory
-from .circle import Circle
-from .lemniscate import FigureEight
-from .line import Line
-from .sine_then_line import SineThenLine
-from .waypoints import Waypoints
+The names below are imported on first use (PEP 562): the scenario's schema, which reads the
+analytic paths' declarations, does not import the waypoint planner (and scipy with it).
+"""
 
-__all__ = ["REF_LABELS", "Circle", "FigureEight", "FlatOutputs", "Line", "SineThenLine",
-           "Trajectory", "Waypoints"]
+from .._lazy import exports
+
+_WHERE = {"REF_LABELS": "base", "FlatOutputs": "base", "Trajectory": "base", "Circle": "circle",
+          "FigureEight": "lemniscate", "Line": "line", "SineThenLine": "sine_then_line", "Waypoints": "waypoints"}
+
+__all__ = sorted(_WHERE)
+
+
+__getattr__, __dir__ = exports(__name__, _WHERE)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from .._params import check_params, param
 from .base import FlatOutputs, Trajectory
 
 
@@ -20,21 +21,15 @@ class Circle(Trajectory):
     [1.0, 0.5]
     """
 
-    radius_m: float = 1.0
-    speed_m_s: float = 1.0
-    cx_m: float = 0.0
-    cy_m: float = 0.0
-    phase_rad: float = -math.pi / 2
-    clockwise: bool = False
+    radius_m: float = param(1.0, unit="m", description="radius", gt=0)
+    speed_m_s: float = param(1.0, unit="m/s", description="speed", gt=0)
+    cx_m: float = param(0.0, unit="m", description="centre x")
+    cy_m: float = param(0.0, unit="m", description="centre y")
+    phase_rad: float = param(-math.pi / 2, unit="rad", description="start angle on the circle")
+    clockwise: bool = param(False, description="direction of travel")
 
     def __post_init__(self) -> None:
-        for name in ("radius_m", "speed_m_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
-        for name in ("cx_m", "cy_m", "phase_rad"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"`{name}` must be finite, got {getattr(self, name)!r}.")
+        check_params(self)
 
     def flat_outputs(self, t_s):
         t = np.asarray(t_s, dtype=float)

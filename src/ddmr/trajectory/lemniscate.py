@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from .._params import check_params, param
 from .base import FlatOutputs, Trajectory
 
 
@@ -23,19 +24,13 @@ class FigureEight(Trajectory):
     0.7854
     """
 
-    size_m: float = 2.0
-    period_s: float = 20.0
-    cx_m: float = 0.0
-    cy_m: float = 0.0
+    size_m: float = param(2.0, unit="m", description="half-width", gt=0)
+    period_s: float = param(20.0, unit="s", description="time for one lap", gt=0)
+    cx_m: float = param(0.0, unit="m", description="centre x")
+    cy_m: float = param(0.0, unit="m", description="centre y")
 
     def __post_init__(self) -> None:
-        for name in ("size_m", "period_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
-        for name in ("cx_m", "cy_m"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"`{name}` must be finite, got {getattr(self, name)!r}.")
+        check_params(self)
 
     def flat_outputs(self, t_s):
         t = np.asarray(t_s, dtype=float)

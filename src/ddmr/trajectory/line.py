@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from .._params import check_params, param
 from .base import FlatOutputs, Trajectory, constant_like
 
 
@@ -18,17 +19,13 @@ class Line(Trajectory):
     [3.0, 0.0, 0.0, 2.0]
     """
 
-    x0_m: float = 0.0
-    y0_m: float = 0.0
-    heading_rad: float = 0.0
-    speed_m_s: float = 1.0
+    x0_m: float = param(0.0, unit="m", description="start x")
+    y0_m: float = param(0.0, unit="m", description="start y")
+    heading_rad: float = param(0.0, unit="rad", description="direction")
+    speed_m_s: float = param(1.0, unit="m/s", description="speed", gt=0)
 
     def __post_init__(self) -> None:
-        for name in ("x0_m", "y0_m", "heading_rad"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"`{name}` must be finite, got {getattr(self, name)!r}.")
-        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
-            raise ValueError(f"`speed_m_s` must be finite and > 0 [m/s], got {self.speed_m_s!r}.")
+        check_params(self)
 
     def flat_outputs(self, t_s):
         t = np.asarray(t_s, dtype=float)

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from .._params import check_params, param
 from .base import FlatOutputs, Trajectory, constant_like
 
 
@@ -29,15 +30,12 @@ class SineThenLine(Trajectory):
     ([0.0, 0.0, 0.7854, 1.4142], [7.0, 0.0, 0.0, 1.0])
     """
 
-    amplitude_m: float = 1.0
-    x_speed_m_s: float = 1.0
-    switch_time_s: float = 2.0 * math.pi
+    amplitude_m: float = param(1.0, unit="m", symbol="A", description="", gt=0)
+    x_speed_m_s: float = param(1.0, unit="m/s", symbol="c", description="speed along x", gt=0)
+    switch_time_s: float = param(2.0 * math.pi, unit="s", description="time of the switch to the line", gt=0)
 
     def __post_init__(self) -> None:
-        for name in ("amplitude_m", "x_speed_m_s", "switch_time_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
+        check_params(self)
 
     def flat_outputs(self, t_s):
         t = np.asarray(t_s, dtype=float)

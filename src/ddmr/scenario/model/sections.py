@@ -75,14 +75,15 @@ def _describe(d: dict) -> str:
 
 
 @functools.cache
-def section_model(cls, doc: str | None = None, name: str | None = None) -> type[Section]:
-    """The scenario section of a class of parameters (a controller, a robot, a motor),
-    generated from its declarations (:func:`ddmr._params.param`; or the class's own
-    ``section_declarations()``)."""
+def section_model(cls, doc: str | None = None, name: str | None = None, kind: str | None = None) -> type[Section]:
+    """The scenario section of a class of parameters (a controller, a robot, a motor, a
+    trajectory), generated from its declarations (:func:`ddmr._params.param`; or the class's
+    own ``section_declarations()``); with ``kind``, a first field ``kind`` that must be it
+    (the key that picks one table of a union)."""
     from ..._params import declarations
     decls = (cls.section_declarations() if hasattr(cls, "section_declarations")
              else {n: d for n, d in declarations(cls).items() if d["section"]})
-    fields = {}
+    fields = {} if kind is None else {"kind": (Literal[kind], ...)}
     for key, d in decls.items():
         default = d["default"]
         if default is dataclasses.MISSING:

@@ -3,54 +3,27 @@
 from __future__ import annotations
 
 import functools
-import math
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from .sections import Flag, NonNeg, Num, Pos, Section
+from ...trajectory.circle import Circle
+from ...trajectory.lemniscate import FigureEight
+from ...trajectory.line import Line
+from ...trajectory.sine_then_line import SineThenLine
+from .sections import NonNeg, Num, Pos, Section, section_model
 
 
-class SineThenLineTrajectory(Section):
-    """The paper's reference: x = c t, y = A sin t until switch_time_s, then the line y = 0."""
-
-    kind: Literal["sine_then_line"]
-    amplitude_m: Pos = Field(1.0, description="A [m]")
-    x_speed_m_s: Pos = Field(1.0, description="c, speed along x [m/s]")
-    switch_time_s: Pos = Field(2 * math.pi, description="time of the switch to the line [s]")
-
-
-class LineTrajectory(Section):
-    """A straight line at constant speed."""
-
-    kind: Literal["line"]
-    x0_m: Num = Field(0.0, description="start x [m]")
-    y0_m: Num = Field(0.0, description="start y [m]")
-    heading_rad: Num = Field(0.0, description="direction [rad]")
-    speed_m_s: Pos = Field(1.0, description="speed [m/s]")
-
-
-class CircleTrajectory(Section):
-    """A circle at constant speed."""
-
-    kind: Literal["circle"]
-    radius_m: Pos = Field(1.0, description="radius [m]")
-    speed_m_s: Pos = Field(1.0, description="speed [m/s]")
-    cx_m: Num = Field(0.0, description="centre x [m]")
-    cy_m: Num = Field(0.0, description="centre y [m]")
-    phase_rad: Num = Field(-math.pi / 2, description="start angle on the circle [rad]")
-    clockwise: Flag = Field(False, description="direction of travel")
-
-
-class FigureEightTrajectory(Section):
-    """A figure-eight (lemniscate of Gerono)."""
-
-    kind: Literal["figure_eight"]
-    size_m: Pos = Field(2.0, description="half-width [m]")
-    period_s: Pos = Field(20.0, description="time for one lap [s]")
-    cx_m: Num = Field(0.0, description="centre x [m]")
-    cy_m: Num = Field(0.0, description="centre y [m]")
+# The sections of the analytic paths, generated from the trajectories' own declarations
+# (ddmr._params.param: default, unit, bounds and description written once, in the class).
+SineThenLineTrajectory = section_model(
+    SineThenLine, "The paper's reference: x = c t, y = A sin t until switch_time_s, then the line y = 0.",
+    "SineThenLineTrajectory", "sine_then_line")
+LineTrajectory = section_model(Line, "A straight line at constant speed.", "LineTrajectory", "line")
+CircleTrajectory = section_model(Circle, "A circle at constant speed.", "CircleTrajectory", "circle")
+FigureEightTrajectory = section_model(FigureEight, "A figure-eight (lemniscate of Gerono).", "FigureEightTrajectory",
+                                      "figure_eight")
 
 
 class WaypointsTrajectory(Section):
