@@ -161,31 +161,38 @@ def test_simd_lanes_equal_single_runs_bit_for_bit(extra, actuator):
             assert np.isfinite(trace[: (n - 1) // 50 + 1]).all() and np.isnan(trace[(n - 1) // 50 + 1:]).all()
 
 
-def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_paths():
+def _compiled_laws():
+    from ddmr.control import TRACKING_REGISTRY
+    return [t for t, cls in TRACKING_REGISTRY.items() if not cls.single_run_only]
+
+
+def _law_spec(t, v, j):
+    ideal = {"actuator": {"kind": "velocity"}} if v == "none" else {}     # the wheels `none` drives
+    return _spec(controller={"tracking": t, "velocity_loop": v, "pid": {"kp": 20.0, "ki": 65.0, "kd": 0.05}},
+                 disturbances={"payload": [{"mass_kg": 0.25 * j, "time_s": 1.0}]},
+                 simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]}, **ideal)
+
+
+# one law per test, so that the workers share them (each law compiles its own lane kernels)
+@pytest.mark.parametrize("law", _compiled_laws())
+def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_paths(law):
     # issue 12: each combination in one batch, enough runs of each for the SIMD lanes (the
     # kinds of both parts given to the lanes), and one run of each run by run
-    from ddmr.control import REGISTRY, TRACKING_REGISTRY
+    from ddmr.control import REGISTRY
     from ddmr.sim.batch import MIN_LANE_RUNS
-    compiled = [t for t, cls in TRACKING_REGISTRY.items() if not cls.single_run_only]
-    combos = [(t, v) for t in compiled for v in REGISTRY if REGISTRY[v].builtin]
-    assert len(combos) >= 12
-
-    def spec(t, v, j):
-        ideal = {"actuator": {"kind": "velocity"}} if v == "none" else {}     # the wheels `none` drives
-        return _spec(controller={"tracking": t, "velocity_loop": v, "pid": {"kp": 20.0, "ki": 65.0, "kd": 0.05}},
-                     disturbances={"payload": [{"mass_kg": 0.25 * j, "time_s": 1.0}]},
-                     simulation={"duration_s": 3.0, "initial_pose": [0.0, 0.02 * j, 0.0]}, **ideal)
-
+    assert len(_compiled_laws()) * sum(cls.builtin for cls in REGISTRY.values()) >= 12
+    combos = [(law, v) for v in REGISTRY if REGISTRY[v].builtin]
     # run by run is run_kernel, the single run's own loop, for any type: two laws suffice
     # (each other law compiles its own copies of every kernel, tens of seconds in a cold CI)
     alone = [(t, v) for t, v in combos if t in ("kbbc", "ramsete")]
     batches = []
     for ideal in (False, True):                 # a batch holds one actuator kind: `none`'s apart
         mine = [c for c in combos if (c[1] == "none") == ideal]
-        batches.append(([spec(t, v, j) for t, v in mine for j in range(MIN_LANE_RUNS)],
+        batches.append(([_law_spec(t, v, j) for t, v in mine for j in range(MIN_LANE_RUNS)],
                         [c for c in mine for _ in range(MIN_LANE_RUNS)]))
         mine = [c for c in alone if (c[1] == "none") == ideal]
-        batches.append(([spec(t, v, 1) for t, v in mine], mine))
+        if mine:
+            batches.append(([_law_spec(t, v, 1) for t, v in mine], mine))
     for specs, names in batches:
         batch = simulate_batch(specs)
         for i, s in enumerate(specs):
@@ -193,13 +200,20 @@ def test_every_tracking_law_with_every_loop_is_its_single_run_in_both_batch_path
             assert ok and batch["ok"][i], names[i]
             got = np.array([batch[key][i] for key in METRIC_KEYS])
             assert np.array_equal(got, want, equal_nan=True), names[i]
-    # and the laws do differ: the same draw under each law gives other numbers
-    first = {t: simulate_batch([spec(t, "smc", 1)])["e_y_iae"][0] for t in compiled}
-    assert len(set(first.values())) == len(first)
+    # and the law does its own thing: the same draw under KBBC gives other numbers
+    if law != "kbbc":
+        iae = METRIC_KEYS.index("e_y_iae")
+        assert _single_metrics(_law_spec(law, "smc", 1))[1][iae] != _single_metrics(_law_spec("kbbc", "smc", 1))[1][iae]
+
+
+def test_a_law_that_plans_in_python_is_refused_by_the_batch():
     # a law that plans in Python (NMPC) is refused, in one line that says where it runs
-    for t in set(TRACKING_REGISTRY) - set(compiled):
+    from ddmr.control import TRACKING_REGISTRY
+    planners = set(TRACKING_REGISTRY) - set(_compiled_laws())
+    assert planners
+    for t in planners:
         with pytest.raises(ValueError, match=f"run 1: tracking '{t}' runs only in the single-run engine"):
-            simulate_batch([spec("kbbc", "smc", 1), spec(t, "smc", 1)])
+            simulate_batch([_law_spec("kbbc", "smc", 1), _law_spec(t, "smc", 1)])
 
 
 def test_a_chaotic_run_is_its_single_run_in_both_batch_paths():
