@@ -84,8 +84,7 @@ def kernels(cc) -> dict:
     if key not in _COPIES:
         from .._jit import copies
         from .._layout import kind_leaves, strided_reader
-        from ..control.protocol import LOOPS
-        lane_cc = cc._replace(loop=LOOPS.inlined(cc.loop))
+        lane_cc = lanes.lane_consts(cc)
         reader = strided_reader(lane_cc, lanes.LANES, given=kind_leaves(lane_cc), name="read_cc")
         overrides = {"CC0": lane_cc, "RUN_CC0": cc, "read_cc": reader}
         law, loop = tracking_of(cc.track), loop_of(cc.loop)

@@ -115,10 +115,16 @@ assert _TOT == _ACC + N_ACC      # (a diverged lane's sums and totals are copied
 _PC0 = Plant().consts()
 
 
+def lane_consts(cc):
+    """The controller constants ``cc`` as the lanes read them: ddmr's own loops as
+    :class:`ddmr.control.protocol.InlineLoops` (inlined into the lanes)."""
+    return cc._replace(loop=LOOPS.inlined(cc.loop))
+
+
 RUN_CC0 = TrackingController().consts(Plant())
 
 
-CC0 = RUN_CC0._replace(loop=LOOPS.inlined(RUN_CC0.loop))    # (ddmr's own loops inlined into the lanes)
+CC0 = lane_consts(RUN_CC0)
 
 
 _STATE = (0.0,) * N_STATE
