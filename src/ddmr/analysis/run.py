@@ -21,6 +21,7 @@ from ..scenario.checks import resolved_substeps
 from ..scenario.model import Scenario
 from ..sim.signals import SIGNAL_UNITS
 from ..sim.result import SimResult
+from ..sim.windows import MetricSettings
 from .outputs import Target, free_bytes, output_directory
 from .run_files import (divergence_reason, names_of, planner_warnings, resolved_doc, resolved_toml,
                         timeseries_schema, write_plant_log, write_run, write_timeseries)
@@ -231,7 +232,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | str, *, formats: tuple[str,
 
 
 def summary_table(metrics: dict, meta: dict) -> str:
-    windows = meta.get("metric_settings") or {"late_after_s": 10.0, "capture_radius_m": 0.05}
+    windows = meta.get("metric_settings") or dataclasses.asdict(MetricSettings())
     keys = [("e_x_rms", "e_x rms [m]"), ("e_y_rms", "e_y rms [m]"), ("e_theta_rms", "e_theta rms [rad]"),
             ("max_position_error_late_m", f"max position error after {windows['late_after_s']:g} s [m]"),
             ("capture_time_s", f"capture time (< {100 * windows['capture_radius_m']:g} cm for good) [s]"),

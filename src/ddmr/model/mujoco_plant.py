@@ -82,8 +82,9 @@ import math
 
 import numpy as np
 
+from .._params import check_params, param
 from .dynamics import effective_wheel_inertia_kgm2
-from .mujoco_stepping import MujocoStepping, is_finite_number
+from .mujoco_stepping import MujocoStepping
 from .params import RobotParams
 from .plant import N_STATE, Plant
 
@@ -140,33 +141,28 @@ class MujocoSettings:
         the module docstring).
     """
 
-    friction: float = 1.0
-    timestep_s: float = 1e-4
-    contact_timeconst_s: float | None = None
-    friction_timeconst_s: float | None = None
-    contact_dampratio: float = 1.0
-    contact_impedance: float = 0.99
-    impratio: float = 100.0
-    cone: str = "elliptic"
-    support: str = "level"
+    friction: float = param(1.0, gt=0, description="wheel-ground Coulomb friction coefficient")
+    timestep_s: float = param(1e-4, unit="s", gt=0, description="MuJoCo's time step; the control period must be "
+                              "a whole number of them")
+    support: str = param("level", choices=SUPPORTS, description=(
+        "level: ideal casters that hold the chassis level; casters: a free body on two frictionless casters"))
+    contact_timeconst_s: float | None = param(None, unit="s", gt=0, section=False, description="contacts' time constant")
+    friction_timeconst_s: float | None = param(None, unit="s", gt=0, section=False,
+                                               description="the wheels' friction constraints' time constant")
+    contact_dampratio: float = param(1.0, gt=0, section=False, description="contacts' damping ratio")
+    contact_impedance: float = param(0.99, gt=0, lt=1, description="MuJoCo solimp: closer to 1 is harder")
+    impratio: float = param(100.0, ge=1, description="frictional/normal impedance ratio")
+    cone: str = param("elliptic", choices=CONES, section=False, description="friction cone")
 
     def __post_init__(self) -> None:
-        for name in ("friction", "timestep_s", "contact_dampratio"):
-            value = getattr(self, name)
-            if not (is_finite_number(value) and value > 0):
-                raise _bad(name, value, "a finite number > 0")
+        try:
+            check_params(self, qualified=True)
+        except TypeError as exc:                     # (a scenario's types are checked before)
+            raise ValueError(str(exc)) from None
         for name in ("contact_timeconst_s", "friction_timeconst_s"):
             tc = getattr(self, name)
-            if tc is not None and not (is_finite_number(tc) and tc >= 2.0 * self.timestep_s * (1.0 - 1e-12)):
+            if tc is not None and not tc >= 2.0 * self.timestep_s * (1.0 - 1e-12):
                 raise _bad(name, tc, f"None or a finite number >= 2 timestep_s = {2.0 * self.timestep_s!r} [s]")
-        if not (is_finite_number(self.contact_impedance) and 0.0 < self.contact_impedance < 1.0):
-            raise _bad("contact_impedance", self.contact_impedance, "a number in (0, 1)")
-        if not (is_finite_number(self.impratio) and self.impratio >= 1.0):
-            raise _bad("impratio", self.impratio, "a finite number >= 1")
-        if self.cone not in CONES:
-            raise _bad("cone", self.cone, f"one of {CONES}")
-        if self.support not in SUPPORTS:
-            raise _bad("support", self.support, f"one of {SUPPORTS}")
 
     def make(self, plant: Plant) -> MujocoPlant:
         """The stepped plant of ``plant`` (the Python-stepped plant protocol of

@@ -7,10 +7,9 @@ engine's running sums (:mod:`ddmr.sim.batch`).
 from __future__ import annotations
 
 import dataclasses
-import math
 
-CAPTURE_RADIUS_M = 0.05
-LATE_AFTER_S = 10.0
+from .._params import check_params, param
+
 #: Payload landings that get their own window metrics (``payload1_…`` to ``payload3_…``).
 MAX_LANDINGS = 3
 
@@ -31,11 +30,15 @@ class MetricSettings:
     0.05
     """
 
-    late_after_s: float = LATE_AFTER_S
-    capture_radius_m: float = CAPTURE_RADIUS_M
+    late_after_s: float = param(10.0, unit="s", gt=0, description="start of the late window of "
+                                "max_position_error_late_m")
+    capture_radius_m: float = param(0.05, unit="m", gt=0, description="the path is captured once the "
+                                    "position error stays below this")
 
     def __post_init__(self) -> None:
-        for name in ("late_after_s", "capture_radius_m"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
+        check_params(self)
+
+
+#: The defaults (the paper's windows), as the constants earlier versions exported.
+CAPTURE_RADIUS_M = MetricSettings().capture_radius_m
+LATE_AFTER_S = MetricSettings().late_after_s

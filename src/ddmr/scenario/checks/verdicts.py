@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ...model.plant import Plant
+from ...sim.windows import MetricSettings
 from .step import plant_phases
 
 
@@ -157,9 +158,8 @@ def outcome_warnings(scenario, metrics: dict, *, diverged: bool = False) -> list
     if diverged:
         return []
     out = []
-    settings = getattr(scenario, "metrics", None)
-    radius = getattr(settings, "capture_radius_m", 0.05)
-    late = getattr(settings, "late_after_s", 10.0)
+    settings = getattr(scenario, "metrics", None) or MetricSettings()
+    radius, late = settings.capture_radius_m, settings.late_after_s
     gains, calmer = scenario.controller.loop_class.retune_hints()
     if "capture_time_s" in metrics and metrics["capture_time_s"] is None:
         worst = metrics.get("max_position_error_late_m")

@@ -12,6 +12,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, Strict, create_model, field_validator, model_validator
 
 from ...model.actuator import ACTUATORS
+from ...model.mujoco_plant import MujocoSettings
 from ...model.params import MotorParams, RobotParams, SupplyParams
 from ...model.velocity_lag import VelocityLag  # noqa: F401 (registers the actuator)
 
@@ -58,7 +59,7 @@ def _annotation(d: dict):
     elif t is bool:
         base = Flag
     elif t in (float, int):
-        bounds = {k: d[k] for k in ("gt", "ge", "le") if d.get(k) is not None}
+        bounds = {k: d[k] for k in ("gt", "ge", "lt", "le") if d.get(k) is not None}
         base = Annotated[t, Strict(), Field(**bounds)]
     else:
         base = t
@@ -74,22 +75,29 @@ def _describe(d: dict) -> str:
     return f"{head} [{unit}]" if unit not in (None, "-", "") else head
 
 
-@functools.cache
-def section_model(cls, doc: str | None = None, name: str | None = None, kind: str | None = None) -> type[Section]:
-    """The scenario section of a class of parameters (a controller, a robot, a motor, a
-    trajectory), generated from its declarations (:func:`ddmr._params.param`; or the class's
-    own ``section_declarations()``); with ``kind``, a first field ``kind`` that must be it
-    (the key that picks one table of a union)."""
+def declared_fields(cls) -> dict:
+    """The pydantic fields (``{key: (type, Field)}``) of a class's parameters that appear in its
+    scenario section (:func:`ddmr._params.param`; or the class's own ``section_declarations()``)."""
     from ..._params import declarations
     decls = (cls.section_declarations() if hasattr(cls, "section_declarations")
              else {n: d for n, d in declarations(cls).items() if d["section"]})
-    fields = {} if kind is None else {"kind": (Literal[kind], ...)}
+    fields = {}
     for key, d in decls.items():
         default = d["default"]
         if default is dataclasses.MISSING:
             fields[key] = (_annotation(d), Field(description=_describe(d)))
         else:
             fields[key] = (_annotation(d), Field(default, description=_describe(d)))
+    return fields
+
+
+@functools.cache
+def section_model(cls, doc: str | None = None, name: str | None = None, kind: str | None = None) -> type[Section]:
+    """The scenario section of a class of parameters (a controller, a robot, a motor, a
+    trajectory), generated from its declarations (:func:`declared_fields`); with ``kind``, a
+    first field ``kind`` that must be it (the key that picks one table of a union)."""
+    fields = {} if kind is None else {"kind": (Literal[kind], ...)}
+    fields.update(declared_fields(cls))
     doc = doc or getattr(cls, "summary", "") or (cls.__doc__ or "").strip().splitlines()[0]
     return create_model(name or f"{cls.__name__}Section", __base__=Section, __doc__=doc, **fields)
 
@@ -145,23 +153,17 @@ Supply = section_model(SupplyParams, (
     "feed back."), "Supply")
 
 
-class PlantModel(Section):
-    """Which model of the robot's body is simulated."""
-
-    model: Literal["reduced", "mujoco"] = Field("reduced", description=(
-        "reduced: the reduced Lagrange dynamics, wheels that never slip (SPEC section 1); mujoco: a MuJoCo "
-        "multibody, wheels held by friction on the ground, the same DC motors (single runs only, sampled mode; "
-        "pip install mujoco)"))
-    friction: Pos = Field(1.0, description="wheel-ground Coulomb friction coefficient (model = mujoco) [-]")
-    timestep_s: Pos = Field(1e-4, description="MuJoCo's time step; the control period must be a whole number of them [s]")
-    support: Literal["level", "casters"] = Field("level", description=(
-        "level: ideal casters that hold the chassis level; casters: a free body on two frictionless casters"))
-    contact_impedance: Annotated[float, Strict(), Field(gt=0, lt=1)] = Field(0.99, description="MuJoCo solimp: closer to 1 is harder [-]")
-    impratio: Annotated[float, Strict(), Field(ge=1)] = Field(100.0, description="frictional/normal impedance ratio [-]")
-
+class _PlantModel(Section):
     def settings(self):
         """The :class:`ddmr.model.mujoco_plant.MujocoSettings`, or None for the reduced model."""
-        if self.model == "reduced":
-            return None
-        from ...model.mujoco_plant import MujocoSettings
-        return MujocoSettings(**self.model_dump(exclude={"model"}))
+        return None if self.model == "reduced" else MujocoSettings(**self.model_dump(exclude={"model"}))
+
+
+#: ``[plant]``: the model, then MuJoCo's settings, generated from MujocoSettings' declarations.
+PlantModel = create_model(
+    "PlantModel", __base__=_PlantModel, __doc__="Which model of the robot's body is simulated.",
+    model=(Literal["reduced", "mujoco"], Field("reduced", description=(
+        "reduced: the reduced Lagrange dynamics, wheels that never slip (SPEC section 1); mujoco: a MuJoCo "
+        "multibody, wheels held by friction on the ground, the same DC motors (single runs only, sampled mode; "
+        "pip install mujoco); the section's other keys set up MuJoCo's model"))),
+    **declared_fields(MujocoSettings))

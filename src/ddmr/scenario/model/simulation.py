@@ -11,7 +11,8 @@ from pydantic_core import PydanticCustomError
 
 from ...sim.integrators import INTEGRATORS
 from ...sim.signals import MAX_SAMPLES, SIGNAL_UNITS
-from .sections import Flag, Num, Pos, Section
+from ...sim.windows import MetricSettings
+from .sections import Flag, Num, Pos, Section, section_model
 
 
 #: ``simulation.duration_s = "auto"`` runs this long past the trajectory's end, and past each
@@ -90,11 +91,7 @@ class Simulation(Section):
                              "lengthen control_period_s")
 
 
-class Metrics(Section):
-    """Where the metrics look (defaults: the paper's)."""
-
-    late_after_s: Pos = Field(10.0, description="start of the late window of max_position_error_late_m [s]")
-    capture_radius_m: Pos = Field(0.05, description="the path is captured once the position error stays below this [m]")
+Metrics = section_model(MetricSettings, "Where the metrics look (defaults: the paper's).", "Metrics")
 
 
 FIGURES = ("path", "errors", "velocities", "wheels")
