@@ -13,7 +13,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .params import MotorParams, SupplyParams, check_number
+from .._params import check_params, param
+from .params import MotorParams, SupplyParams
 
 ACTUATOR_DC = 0        # the ``kind`` of DCMotors, IdealTorque and IdealVelocity in the compiled rates
 ACTUATOR_TORQUE = 1
@@ -93,7 +94,7 @@ class IdealTorque(Actuator):
     The default limit, 1.9 N m, is about the stall torque of the default (assumed) DC motor.
     """
 
-    torque_limit_nm: float = 1.9
+    torque_limit_nm: float = param(1.9, unit="N m", gt=0, description="torque limit of the ideal drives")
     name = "torque"
     summary = "ideal current-controlled drives"
     kind = 1
@@ -107,7 +108,7 @@ class IdealTorque(Actuator):
         return self.torque_limit_nm
 
     def __post_init__(self) -> None:
-        check_number(self, "torque_limit_nm", positive=True, unit="N m")
+        check_params(self)
 
 
 @register_actuator

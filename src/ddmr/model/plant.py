@@ -158,7 +158,8 @@ class Plant:
                            r.wheel_radius_m, r.half_track_m, 1.0, 1.0, 0.0, 0.0, 0.0,
                            self.actuator.input_limit, 1.0, math.inf, 0.0, 1.0, m_c_dy,
                            1.0 if lag is None else lag.tau_s,
-                           math.inf if lag is None else float(lag.max_wheel_accel_rad_s2))
+                           math.inf if lag is None or lag.max_wheel_accel_rad_s2 is None
+                           else float(lag.max_wheel_accel_rad_s2))
 
 
 @jit_inline

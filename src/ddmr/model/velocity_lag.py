@@ -24,7 +24,7 @@ import math
 from .._jit import jit_inline
 from .actuator import Actuator, register_actuator
 from .kinematics import body_velocities, pose_rates, wheel_speeds
-from .params import check_number
+from .._params import check_params, param
 from .state import N_STATE, OMEGA, THETA, V, state_function
 
 #: its branch of the compiled rates (:func:`ddmr.model.plant.plant_rates`)
@@ -35,16 +35,18 @@ ACTUATOR_VELOCITY_LAG = 3
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class VelocityLag(Actuator):
     """Velocity-controlled wheels with a first-order lag ``tau_s`` [s], at most
-    ``max_wheel_accel_rad_s2`` [rad/s²] (inf: no limit), answering commands
-    ``transport_delay_s`` [s] late; inputs ``(ω_R, ω_L)`` [rad/s].
+    ``max_wheel_accel_rad_s2`` [rad/s²] (None, or inf, which is stored as None: no limit),
+    answering commands ``transport_delay_s`` [s] late; inputs ``(ω_R, ω_L)`` [rad/s].
 
     >>> VelocityLag(tau_s=0.1).transport_delay_s
     0.0
     """
 
-    tau_s: float = 0.1
-    max_wheel_accel_rad_s2: float = math.inf
-    transport_delay_s: float = 0.0
+    tau_s: float = param(0.1, unit="s", gt=0, description="time constant of the wheels' first-order lag")
+    max_wheel_accel_rad_s2: float | None = param(None, unit="rad/s^2", gt=0, description=(
+        "the wheels' acceleration limit; unset: none"))
+    transport_delay_s: float = param(0.0, unit="s", ge=0, description=(
+        "time from a wheel-speed command to the wheels' answer; adds to disturbances.delay_s"))
     name = "velocity_lag"
     summary = ("velocity-controlled wheels with a first-order lag tau_s, an acceleration limit and a "
                "transport delay, as a robot driven through ROS's cmd_vel (with velocity_loop = \"none\" only)")
@@ -57,12 +59,9 @@ class VelocityLag(Actuator):
     landing_jumps = False           # the wheels hold their speeds: a landing changes nothing
 
     def __post_init__(self) -> None:
-        check_number(self, "tau_s", positive=True, unit="s")
-        if not (isinstance(self.max_wheel_accel_rad_s2, (int, float)) and not isinstance(self.max_wheel_accel_rad_s2, bool)
-                and self.max_wheel_accel_rad_s2 > 0):          # (inf allowed: no limit)
-            raise ValueError(f"`max_wheel_accel_rad_s2` must be > 0 [rad/s^2] (inf: no limit), "
-                             f"got {self.max_wheel_accel_rad_s2!r}.")
-        check_number(self, "transport_delay_s", nonneg=True, unit="s")
+        if self.max_wheel_accel_rad_s2 == math.inf:             # no limit, as None
+            object.__setattr__(self, "max_wheel_accel_rad_s2", None)
+        check_params(self)
 
     @property
     def input_limit(self) -> float:

@@ -8,11 +8,9 @@ from typing import Any
 
 from ..control.tracking import TrackingController
 from ..model.params import MotorParams, RobotParams, SupplyParams
-from ..model.plant import DCMotors, IdealTorque, IdealVelocity, Plant
-from ..model.velocity_lag import VelocityLag
+from ..model.plant import Plant
 from ..sim.disturbances import Disturbances
 from ..sim.windows import MetricSettings
-from ..trajectory import Circle, FigureEight, Line, SineThenLine
 from .checks.step import MAX_SUBSTEPS, auto_substeps_problem, step_modes, substeps_needed, substeps_problem
 from .errors import ScenarioError
 from .model import Scenario, auto_duration_s
@@ -46,14 +44,6 @@ def _guard(key: str, make):
         return make()
     except (ValueError, TypeError, ArithmeticError) as exc:
         raise ScenarioError([f"{key}: {exc}"]) from None
-
-
-def _trajectory(t):
-    if t.kind == "waypoints":
-        return t.make()            # equal tables share one object (and compare equal anyway)
-    args = t.model_dump(exclude={"kind"})
-    return {"sine_then_line": SineThenLine, "line": Line, "circle": Circle,
-            "figure_eight": FigureEight}[t.kind](**args)
 
 
 def _velocity_loop(c):
@@ -111,16 +101,7 @@ def build(s: Scenario) -> RunSpec:
     supply = _guard("supply", lambda: SupplyParams(**s.supply.model_dump()))
 
     def plant_of(r, m):
-        if s.actuator.kind == "dc":
-            return Plant(robot=r, actuator=DCMotors(motor=m, supply=supply))
-        if s.actuator.kind == "velocity":
-            return Plant(robot=r, actuator=IdealVelocity())
-        if s.actuator.kind == "velocity_lag":
-            a = s.actuator
-            return Plant(robot=r, actuator=VelocityLag(
-                tau_s=a.tau_s, transport_delay_s=a.transport_delay_s,
-                max_wheel_accel_rad_s2=math.inf if a.max_wheel_accel_rad_s2 is None else a.max_wheel_accel_rad_s2))
-        return Plant(robot=r, actuator=IdealTorque(torque_limit_nm=s.actuator.torque_limit_nm))
+        return Plant(robot=r, actuator=s.actuator.make(m, supply))
 
     nominal, real = plant_of(robot, motor), plant_of(real_robot, real_motor)
     controller = _guard("controller", lambda: TrackingController(
@@ -132,7 +113,7 @@ def build(s: Scenario) -> RunSpec:
     if user is not None:            # a user's law: compiled and run on one sample, as the engine will
         from ..control.user import check_law
         _guard(f"controller.{user}", lambda: check_law(controller, nominal, period_s=s.simulation.control_period_s))
-    trajectory = _guard("trajectory", lambda: _trajectory(s.trajectory))
+    trajectory = _guard("trajectory", lambda: s.trajectory.make())
     dist = s.disturbances.runtime(s.simulation.seed)
     sim = s.simulation
     n_state = real.n_state

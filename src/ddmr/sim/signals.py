@@ -3,6 +3,10 @@ scenario is checked against. A light module (no numba, no engine), for the schem
 readers of results and the reports."""
 
 MODES = ("sampled", "continuous")
+#: The defaults of a run, :func:`ddmr.sim.simulate`'s and the scenario's ``[simulation]``: the
+#: paper's 20 s at 1 kHz [s].
+DURATION_S = 20.0
+CONTROL_PERIOD_S = 1e-3
 MAX_SAMPLES = 10_000_000    # logged samples in one run: 25 signals x 8 bytes each, 2 GB
 
 #: The plant-rate log (``output.log = "plant"``): one row per integrator step, what the wheels

@@ -1,7 +1,8 @@
 """Reference trajectories with flatness-based feed-forward (SPEC §2).
 
-The names below are imported on first use (PEP 562): the scenario's schema, which reads the
-analytic paths' declarations, does not import the waypoint planner (and scipy with it).
+The names below are imported on first use (PEP 562), and the waypoint planner imports scipy
+only when it plans a path: the scenario's schema, which reads the paths' declarations,
+imports neither the paths it does not use nor scipy.
 """
 
 from .._lazy import exports

@@ -8,7 +8,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.special import fresnel
 
 #: Corners that turn back by more than ``π − REVERSAL_RAD`` are sharp (the reference stops).
 REVERSAL_RAD = 1e-9
@@ -26,6 +25,7 @@ def clothoid_cut(turn_rad: float) -> float:
     """
     a = abs(turn_rad)
     scale = math.sqrt(math.pi * a)
+    from scipy.special import fresnel      # (imported when a path is planned: a scenario's schema needs none)
     s_u, c_u = fresnel(math.sqrt(a / math.pi))
     return scale * (float(c_u) + float(s_u) * math.tan(0.5 * a))
 

@@ -56,8 +56,8 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.special import fresnel
 
+from .._params import check_params, param
 from .base import FlatOutputs, Trajectory
 from .waypoint_csv import X_NAMES, Y_NAMES, parse_waypoint_csv  # noqa: F401  (re-exported)
 from .waypoint_geometry import REVERSAL_RAD, clothoid_cut  # noqa: F401  (re-exported)
@@ -108,13 +108,23 @@ class Waypoints(Trajectory):
     """
 
     points_m: np.ndarray
-    speed_m_s: float = 0.5
-    corner_radius_m: float = 0.25
-    max_acceleration_m_s2: float = 0.5
-    max_lateral_acceleration_m_s2: float = 0.5
-    corners: str = "clothoid"
-    max_yaw_rate_rad_s: float = 1.0
-    max_yaw_acceleration_rad_s2: float = 2.0
+    speed_m_s: float = param(0.5, unit="m/s", gt=0, description="cruise speed on the legs, never exceeded")
+    corner_radius_m: float = param(0.25, unit="m", ge=0, description=(
+        "smallest radius of a corner's blend (the arc's radius for corners = \"arc\"), clipped per corner so "
+        "that the blend fits within half of each adjacent leg; 0: sharp corners, where the reference stops and "
+        "turns on the spot"))
+    corners: str = param("clothoid", choices=CORNERS, description=(
+        "how corners are blended: clothoid (curvature 0 to 1/corner_radius_m and back, linear in arc length: "
+        "omega_r continuous), arc (a circular arc: omega_r steps where it meets a leg; the corners of earlier "
+        "ddmr versions), turn_in_place (stop at each corner and turn on the spot); a reversal (U-turn) always "
+        "turns on the spot"))
+    max_yaw_rate_rad_s: float = param(1.0, unit="rad/s", gt=0, description="largest |omega_r| of a turn on the spot")
+    max_yaw_acceleration_rad_s2: float = param(2.0, unit="rad/s^2", gt=0, description=(
+        "largest |d omega_r/dt| of a turn on the spot, which stays continuous"))
+    max_acceleration_m_s2: float = param(0.5, unit="m/s^2", gt=0, description=(
+        "largest magnitude of dv_r/dt, which stays continuous (smooth speed changes from rest to rest)"))
+    max_lateral_acceleration_m_s2: float = param(0.5, unit="m/s^2", gt=0, description=(
+        "on a blend of smallest radius r the speed is at most sqrt(this * r), so v_r^2 |kappa| <= this"))
 
     def __post_init__(self) -> None:
         pts = np.array(self.points_m, dtype=float)
@@ -131,17 +141,8 @@ class Waypoints(Trajectory):
         if not np.all(np.isfinite(seg)):
             raise ValueError(f"`points_m`: waypoints {int(np.argmax(seg))} and {int(np.argmax(seg)) + 1} are "
                              "too far apart for a float distance.")
-        for name, low in (("speed_m_s", "> 0 [m/s]"), ("max_acceleration_m_s2", "> 0 [m/s^2]"),
-                          ("max_lateral_acceleration_m_s2", "> 0 [m/s^2]"), ("max_yaw_rate_rad_s", "> 0 [rad/s]"),
-                          ("max_yaw_acceleration_rad_s2", "> 0 [rad/s^2]")):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"`{name}` must be finite and {low}, got {value!r}.")
+        check_params(self)
         r = self.corner_radius_m
-        if not (math.isfinite(r) and r >= 0):
-            raise ValueError(f"`corner_radius_m` must be finite and >= 0 [m] (0: sharp corners), got {r!r}.")
-        if self.corners not in CORNERS:
-            raise ValueError(f"`corners` must be one of {list(CORNERS)}, got {self.corners!r}.")
         pts.setflags(write=False)
         object.__setattr__(self, "points_m", pts)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):    # checked below
@@ -251,6 +252,7 @@ class Waypoints(Trajectory):
             q = np.where(c_out, length - ds, ds)                       # distance from the straight end
             psi0 = np.where(c_out, g.phi0[k] + np.pi, g.phi0[k])       # heading leaving the straight end
             turn = np.where(c_out, -sign, sign)
+            from scipy.special import fresnel  # (imported when sampled, as in waypoint_geometry)
             fs, fc = fresnel(q / scale)
             c0, s0 = np.cos(psi0), np.sin(psi0)
             px = np.where(c_out, g.cx[k], g.ax[k]) + scale * (c0 * fc - turn * s0 * fs)

@@ -30,21 +30,6 @@ NonNeg = Annotated[float, Strict(), Field(ge=0)]
 Flag = Annotated[bool, Strict()]
 
 
-class Actuator(Section):
-    """Which actuator model drives the wheels."""
-
-    kind: Literal[tuple(ACTUATORS)] = Field("dc", description="; ".join(
-        f"{name}: {cls.summary}" for name, cls in ACTUATORS.items()))
-    torque_limit_nm: Pos = Field(1.9, description="torque limit of the ideal drives (kind = torque) [N m]")
-    tau_s: Pos = Field(VelocityLag.__dataclass_fields__["tau_s"].default, description=(
-        "time constant of the wheels' first-order lag (kind = velocity_lag) [s]"))
-    max_wheel_accel_rad_s2: Pos | None = Field(None, description=(
-        "the wheels' acceleration limit (kind = velocity_lag) [rad/s^2]; unset: none"))
-    transport_delay_s: NonNeg = Field(0.0, description=(
-        "time from a wheel-speed command to the wheels' answer (kind = velocity_lag) [s]; adds to "
-        "disturbances.delay_s"))
-
-
 def _annotation(d: dict):
     """The pydantic type of a parameter's declaration (:func:`ddmr._params.param`)."""
 
@@ -75,14 +60,20 @@ def _describe(d: dict) -> str:
     return f"{head} [{unit}]" if unit not in (None, "-", "") else head
 
 
-def declared_fields(cls) -> dict:
-    """The pydantic fields (``{key: (type, Field)}``) of a class's parameters that appear in its
-    scenario section (:func:`ddmr._params.param`; or the class's own ``section_declarations()``)."""
+def section_declarations(cls) -> dict[str, dict]:
+    """The declarations (:func:`ddmr._params.param`) of a class's parameters that appear in its
+    scenario section (or the class's own ``section_declarations()``)."""
     from ..._params import declarations
-    decls = (cls.section_declarations() if hasattr(cls, "section_declarations")
-             else {n: d for n, d in declarations(cls).items() if d["section"]})
+    return (cls.section_declarations() if hasattr(cls, "section_declarations")
+            else {n: d for n, d in declarations(cls).items() if d["section"]})
+
+
+def declared_fields(cls, note: str = "") -> dict:
+    """The pydantic fields (``{key: (type, Field)}``) of :func:`section_declarations`, each
+    description followed by ``note`` (before its unit)."""
     fields = {}
-    for key, d in decls.items():
+    for key, d in section_declarations(cls).items():
+        d = dict(d, description=d["description"] + note) if note else d
         default = d["default"]
         if default is dataclasses.MISSING:
             fields[key] = (_annotation(d), Field(description=_describe(d)))
@@ -92,14 +83,45 @@ def declared_fields(cls) -> dict:
 
 
 @functools.cache
-def section_model(cls, doc: str | None = None, name: str | None = None, kind: str | None = None) -> type[Section]:
-    """The scenario section of a class of parameters (a controller, a robot, a motor, a
-    trajectory), generated from its declarations (:func:`declared_fields`); with ``kind``, a
-    first field ``kind`` that must be it (the key that picks one table of a union)."""
+def section_model(cls, doc: str | None = None, name: str | None = None, kind: str | None = None,
+                  base: type[Section] = Section) -> type[Section]:
+    """The scenario section (a subclass of ``base``) of a class of parameters (a controller, a
+    robot, a motor, a trajectory), generated from its declarations (:func:`declared_fields`);
+    with ``kind``, a first field ``kind`` that must be it (the key that picks one table of a
+    union)."""
     fields = {} if kind is None else {"kind": (Literal[kind], ...)}
     fields.update(declared_fields(cls))
     doc = doc or getattr(cls, "summary", "") or (cls.__doc__ or "").strip().splitlines()[0]
-    return create_model(name or f"{cls.__name__}Section", __base__=Section, __doc__=doc, **fields)
+    return create_model(name or f"{cls.__name__}Section", __base__=base, __doc__=doc, **fields)
+
+
+def _actuator_fields() -> dict:
+    """Every registered actuator's own parameters, each said to be that kind's."""
+    fields = {}
+    for name, cls in ACTUATORS.items():
+        for key, field in declared_fields(cls, f" (kind = {name})").items():
+            if key in fields:
+                raise TypeError(f"two actuators declare `{key}`; the second is {name!r}")
+            fields[key] = field
+    return fields
+
+
+class _Actuator(Section):
+    def make(self, motor: MotorParams, supply: SupplyParams):
+        """The actuator model of ``kind`` with this section's parameters of it (and, where the
+        model has them, the ``motor`` and the ``supply``)."""
+        cls = ACTUATORS[self.kind]
+        parts = {"motor": motor, "supply": supply}
+        given = {f.name: parts[f.name] for f in dataclasses.fields(cls) if f.name in parts}
+        return cls(**given, **{key: getattr(self, key) for key in section_declarations(cls)})
+
+
+#: ``[actuator]``: the kind, then every kind's own parameters, generated from the registry.
+Actuator = create_model(
+    "Actuator", __base__=_Actuator, __doc__="Which actuator model drives the wheels.",
+    kind=(Literal[tuple(ACTUATORS)], Field("dc", description="; ".join(
+        f"{name}: {cls.summary}" for name, cls in ACTUATORS.items()))),
+    **_actuator_fields())
 
 
 Robot = section_model(RobotParams, "Mass and geometry (paper Table A1).", "Robot")

@@ -10,7 +10,7 @@ from pydantic import Field, Strict, TypeAdapter, ValidationError, field_validato
 from pydantic_core import PydanticCustomError
 
 from ...sim.integrators import INTEGRATORS
-from ...sim.signals import MAX_SAMPLES, SIGNAL_UNITS
+from ...sim.signals import CONTROL_PERIOD_S, DURATION_S, MAX_SAMPLES, MODES, SIGNAL_UNITS
 from ...sim.windows import MetricSettings
 from .sections import Flag, Num, Pos, Section, section_model
 
@@ -38,18 +38,18 @@ _SUBSTEPS_ADAPTER = TypeAdapter(_SubstepsInt)
 class Simulation(Section):
     """How the run is simulated."""
 
-    duration_s: Pos | Literal["auto"] = Field(20.0, description=(
+    duration_s: Pos | Literal["auto"] = Field(DURATION_S, description=(
         f'simulated time [s], or "auto": to the end of the trajectory (it must have one: kind = "waypoints") '
         f'or the last payload landing, whichever is later, plus {AUTO_SETTLING_S:g} s to settle; the resolved '
         'scenario holds the number. A payload must land before the end'))
-    control_period_s: Pos = Field(1e-3, description="controller sample period [s] (the logging interval)")
+    control_period_s: Pos = Field(CONTROL_PERIOD_S, description="controller sample period [s] (the logging interval)")
     substeps: _SubstepsInt | Literal["auto"] = Field("auto", description=(
         'integrator steps per control period [-], or "auto": the fewest whose step keeps the integrator '
         "stable and accurate (error <= 1e-4 per time constant) on the fastest mode of the plant simulated "
         "(the motors' electrical mode, each payload phase, the mismatch; in continuous mode the controller's "
         'filters too): 4 for the default robot at 1 kHz; metadata.json records the number used as substeps_used. '
         "A number too small for the plant is refused with the count that works"))
-    mode: Literal["sampled", "continuous"] = Field("sampled", description="zero-order-hold digital controller, or evaluated at every integrator stage")
+    mode: Literal[MODES] = Field(MODES[0], description="zero-order-hold digital controller, or evaluated at every integrator stage")
     integrator: Literal[tuple(INTEGRATORS)] = Field("rk4", description="fixed-step scheme")
     initial_pose: tuple[Num, Num, Num] | Literal["path"] = Field((0.0, 0.0, 0.0), description=(
         '[x_m, y_m, theta_rad], or "path": the reference\'s own start (x_r, y_r, theta_r at t = 0). The default is '

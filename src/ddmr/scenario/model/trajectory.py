@@ -6,27 +6,46 @@ import functools
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, ValidationInfo, create_model, field_validator, model_validator
 
 from ...trajectory.circle import Circle
 from ...trajectory.lemniscate import FigureEight
 from ...trajectory.line import Line
 from ...trajectory.sine_then_line import SineThenLine
-from .sections import NonNeg, Num, Pos, Section, section_model
+from ...trajectory.waypoints import Waypoints
+from .sections import Num, Section, declared_fields, section_declarations, section_model
+
+
+#: The analytic paths: ``{kind: (class, the section's one line)}``.
+ANALYTIC_PATHS = {
+    "sine_then_line": (SineThenLine, "The paper's reference: x = c t, y = A sin t until switch_time_s, then the "
+                       "line y = 0."),
+    "line": (Line, "A straight line at constant speed."),
+    "circle": (Circle, "A circle at constant speed."),
+    "figure_eight": (FigureEight, "A figure-eight (lemniscate of Gerono)."),
+}
+
+
+class _AnalyticPath(Section):
+    def make(self):
+        """The trajectory of this table."""
+        return ANALYTIC_PATHS[self.kind][0](**self.model_dump(exclude={"kind"}))
+
+
+def _analytic_section(kind: str) -> type[Section]:
+    cls, doc = ANALYTIC_PATHS[kind]
+    return section_model(cls, doc, f"{cls.__name__}Trajectory", kind, _AnalyticPath)
 
 
 # The sections of the analytic paths, generated from the trajectories' own declarations
 # (ddmr._params.param: default, unit, bounds and description written once, in the class).
-SineThenLineTrajectory = section_model(
-    SineThenLine, "The paper's reference: x = c t, y = A sin t until switch_time_s, then the line y = 0.",
-    "SineThenLineTrajectory", "sine_then_line")
-LineTrajectory = section_model(Line, "A straight line at constant speed.", "LineTrajectory", "line")
-CircleTrajectory = section_model(Circle, "A circle at constant speed.", "CircleTrajectory", "circle")
-FigureEightTrajectory = section_model(FigureEight, "A figure-eight (lemniscate of Gerono).", "FigureEightTrajectory",
-                                      "figure_eight")
+SineThenLineTrajectory = _analytic_section("sine_then_line")
+LineTrajectory = _analytic_section("line")
+CircleTrajectory = _analytic_section("circle")
+FigureEightTrajectory = _analytic_section("figure_eight")
 
 
-class WaypointsTrajectory(Section):
+class _WaypointsSource(Section):
     """Straight legs through waypoints joined by blended corners (clothoids by default), from rest to
     rest at the last waypoint."""
 
@@ -36,29 +55,10 @@ class WaypointsTrajectory(Section):
                              "naming the x and y columns (x,y / X,Y / x_m,y_m, any case; other columns ignored) or "
                              "none (the first two columns); separated by ',', ';' or tabs; # comment and blank "
                              "lines skipped")
-    speed_m_s: Pos = Field(0.5, description="cruise speed on the legs, never exceeded [m/s]")
-    corner_radius_m: NonNeg = Field(0.25, description="smallest radius of a corner's blend (the arc's radius for "
-                                    "corners = \"arc\"), clipped per corner so that the blend fits within half of "
-                                    "each adjacent leg; 0: sharp corners, where the reference stops and turns on "
-                                    "the spot [m]")
-    corners: Literal["clothoid", "arc", "turn_in_place"] = Field("clothoid", description=(
-        "how corners are blended: clothoid (curvature 0 to 1/corner_radius_m and back, linear in arc length: "
-        "omega_r continuous), arc (a circular arc: omega_r steps where it meets a leg; the corners of earlier "
-        "ddmr versions), turn_in_place (stop at each corner and turn on the spot); a reversal (U-turn) always "
-        "turns on the spot"))
-    max_yaw_rate_rad_s: Pos = Field(1.0, description="largest |omega_r| of a turn on the spot [rad/s]")
-    max_yaw_acceleration_rad_s2: Pos = Field(2.0, description="largest |d omega_r/dt| of a turn on the spot, "
-                                             "which stays continuous [rad/s^2]")
-    max_acceleration_m_s2: Pos = Field(0.5, description="largest magnitude of dv_r/dt, which stays continuous "
-                                       "(smooth speed changes from rest to rest) [m/s^2]")
-    max_lateral_acceleration_m_s2: Pos = Field(0.5, description="on a blend of smallest radius r the speed is at "
-                                               "most sqrt(this * r), so v_r^2 |kappa| <= this [m/s^2]")
 
     def make(self):
         """The :class:`ddmr.trajectory.Waypoints` of this table (one object per distinct table)."""
-        return _waypoints(tuple(self.points_m), self.speed_m_s, self.corner_radius_m,
-                          self.max_acceleration_m_s2, self.max_lateral_acceleration_m_s2, self.corners,
-                          self.max_yaw_rate_rad_s, self.max_yaw_acceleration_rad_s2)
+        return _waypoints(tuple(self.points_m), tuple((k, getattr(self, k)) for k in section_declarations(Waypoints)))
 
     def end_time_s(self) -> float:
         """When the reference stops at the last waypoint [s]."""
@@ -99,12 +99,15 @@ class WaypointsTrajectory(Section):
         return self
 
 
+#: ``[trajectory]`` of kind "waypoints": the points, then the path's parameters, generated from
+#: :class:`ddmr.trajectory.Waypoints`' declarations.
+WaypointsTrajectory = create_model("WaypointsTrajectory", __base__=_WaypointsSource,
+                                   __doc__=_WaypointsSource.__doc__, **declared_fields(Waypoints))
+
+
 @functools.lru_cache(maxsize=16)
-def _waypoints(points, speed, corner, acceleration, lateral, corners="clothoid", yaw_rate=1.0, yaw_acceleration=2.0):
-    from ...trajectory.waypoints import Waypoints
-    return Waypoints(points_m=points, speed_m_s=speed, corner_radius_m=corner,
-                     max_acceleration_m_s2=acceleration, max_lateral_acceleration_m_s2=lateral, corners=corners,
-                     max_yaw_rate_rad_s=yaw_rate, max_yaw_acceleration_rad_s2=yaw_acceleration)
+def _waypoints(points, params):
+    return Waypoints(points_m=points, **dict(params))
 
 
 _MAX_WAYPOINT_FILE_BYTES = 16 * 2**20
@@ -133,4 +136,4 @@ def _read_waypoints(path: Path) -> list[tuple[float, float]]:
 
 Trajectory = Annotated[Union[SineThenLineTrajectory, LineTrajectory, CircleTrajectory,
                              FigureEightTrajectory, WaypointsTrajectory], Field(discriminator="kind")]
-TRAJECTORY_KINDS = ("sine_then_line", "line", "circle", "figure_eight", "waypoints")
+TRAJECTORY_KINDS = (*ANALYTIC_PATHS, "waypoints")
