@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._layout import flatten
-from .inputs import reference_grid, run_inputs
+from .inputs import check_run, reference_grid, run_inputs
 from .integrators import get_integrator
 from .kernels import kernel_key, kernels
 from .lanes import LANES, MIN_LANE_RUNS, N_PC, log_metrics  # noqa: F401
@@ -70,6 +70,11 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
         raise ValueError("`specs` is empty.")
     first = specs[0]
     for k, s in enumerate(specs):
+        try:                                # the single run's own check of its settings
+            check_run(s.plant, s.controller, s.trajectory, disturbances=s.disturbances,
+                      nominal_plant=s.nominal_plant, **s.sim_kwargs)
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(f"run {k}: {exc}") from None
         if getattr(s, "backend", None) is not None:
             raise ValueError(f"run {k}: a MuJoCo plant (plant.model = 'mujoco') runs only in the single-run "
                              "engine (ddmr run), not in a batch or a sweep")

@@ -25,13 +25,13 @@ from ..model.params import Payload
 from ..model.plant import I_R, N_MEASURED, N_STATE, OMEGA, STATE_BOUNDS, TOTAL_LABELS, V, Plant
 from ..trajectory.base import Trajectory
 from .disturbances import N_NOISE, Disturbances
-from .inputs import RunInputs, check_positive, payload_phases, reference_grid, run_inputs  # noqa: F401
-from .integrators import get_integrator
+from .inputs import check_run, payload_phases, reference_grid, run_inputs  # noqa: F401
 from .kernels import kernels
 from .open_loop import replay  # noqa: F401
 from .result import SimResult, Status
 from .sample import COLUMN, LOG_LABELS, draw_noise, measured, plant_step  # noqa: F401
-from .signals import ENERGY_SIGNALS, FINE_LABELS, FINE_UNITS, MAX_SAMPLES, MODES, SIGNAL_UNITS  # noqa: F401
+from .signals import (CONTROL_PERIOD_S, DURATION_S, ENERGY_SIGNALS, FINE_LABELS, FINE_UNITS, MAX_SAMPLES, MODES,  # noqa: F401
+                      SIGNAL_UNITS)
 
 _PROGRESS_SAMPLES = 100_000  # samples between two progress reports
 V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = STATE_BOUNDS[V], STATE_BOUNDS[OMEGA], STATE_BOUNDS[I_R]
@@ -60,7 +60,7 @@ def _segments(k, planner, run_segment, z, ref, ref_step, n_steps, segment, subst
 
 
 def simulate(plant: Plant, controller: TrackingController, trajectory: Trajectory, *,
-             duration_s: float = 20.0, control_period_s: float = 1e-3, substeps: int = 4,
+             duration_s: float = DURATION_S, control_period_s: float = CONTROL_PERIOD_S, substeps: int = 4,
              mode: str = "sampled", integrator: str = "rk4", payload: Payload | None = None,
              disturbances: Disturbances | None = None, initial_state=None,
              nominal_plant: Plant | None = None, progress=None, backend=None,
@@ -125,56 +125,11 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     >>> r.ok, r.t_s.shape
     (True, (1001,))
     """
-    if not isinstance(plant, Plant):
-        raise TypeError(f"`plant` must be a Plant, got {type(plant).__name__}.")
-    if not isinstance(controller, TrackingController):
-        raise TypeError(f"`controller` must be a TrackingController, got {type(controller).__name__}.")
-    if not isinstance(trajectory, Trajectory):
-        raise TypeError(f"`trajectory` must be a Trajectory, got {type(trajectory).__name__}.")
-    check_positive("duration_s", duration_s)
-    check_positive("control_period_s", control_period_s)
-    if control_period_s > duration_s:
-        raise ValueError(f"`control_period_s` must be <= `duration_s`, got "
-                         f"control_period_s={control_period_s}, duration_s={duration_s}.")
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ValueError(f"`substeps` must be an integer >= 1, got {substeps!r}.")
-    if mode not in MODES:
-        raise ValueError(f"`mode` must be one of {MODES}, got {mode!r}.")
-    tab = get_integrator(integrator)
-    limit, field = controller.sample_period_limit_s(named=True)
-    if mode == "sampled" and control_period_s > limit * (1 + 1e-12):
-        raise ValueError(
-            f"`control_period_s`={control_period_s} exceeds the controller's smallest filter "
-            f"time constant {limit} s (`{field}` of the velocity loop); a sampled (forward-Euler) "
-            f"filter is then unstable. Lower `control_period_s` or raise `{field}`.")
-    if payload is not None and not isinstance(payload, Payload):
-        raise TypeError(f"`payload` must be a Payload, got {type(payload).__name__}.")
-    dist = Disturbances() if disturbances is None else disturbances
-    if not isinstance(dist, Disturbances):
-        raise TypeError(f"`disturbances` must be Disturbances, got {type(dist).__name__}.")
-    if backend is not None and mode != "sampled":
-        raise ValueError("a MuJoCo plant (`backend`) needs mode='sampled', got mode='continuous'.")
-    if mode == "continuous" and plant.actuator.transport_delay_s > 0.0:
-        raise ValueError(f"an actuator with a transport delay (`transport_delay_s`={plant.actuator.transport_delay_s}) "
-                         "needs mode='sampled', got mode='continuous'.")
-    if mode == "continuous" and dist.needs_sampled_mode:
-        raise ValueError(f"`disturbances` {', '.join(dist.needs_sampled_mode)} need mode='sampled', "
-                         "got mode='continuous'.")
-    payloads = dist.payloads + ((payload,) if payload is not None else ())
-    nominal = plant if nominal_plant is None else nominal_plant
-    if nominal.actuator.kind != plant.actuator.kind:
-        raise ValueError("`nominal_plant` must have the same actuator kind as `plant`.")
-
-    n_steps = int(round(duration_s / control_period_s))
-    if n_steps > MAX_SAMPLES:
-        raise ValueError(f"`duration_s`={duration_s} at `control_period_s`={control_period_s} is "
-                         f"{n_steps:,} samples, more than {MAX_SAMPLES:,}; shorten the run or "
-                         "lengthen the control period.")
-    if initial_state is not None:
-        init = np.asarray(initial_state, dtype=float)
-        if init.shape != (plant.n_state,) or not np.all(np.isfinite(init)):
-            raise ValueError(f"`initial_state` must be {plant.n_state} finite values "
-                             f"{plant.state_labels}, got {initial_state!r}.")
+    run = check_run(plant, controller, trajectory, duration_s=duration_s, control_period_s=control_period_s,
+                    substeps=substeps, mode=mode, integrator=integrator, payload=payload,
+                    disturbances=disturbances, initial_state=initial_state, nominal_plant=nominal_plant,
+                    backend=backend)
+    tab, dist, payloads, nominal, n_steps, init = run
     h = control_period_s / substeps
     ref, ref_step = reference_grid(trajectory, n_steps, substeps, h, mode == "continuous")
     planner = controller.kinematic.planner(nominal, trajectory, float(control_period_s), n_steps)

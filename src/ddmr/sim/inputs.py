@@ -1,6 +1,6 @@
 """What one run gives the kernels, for the single-run and the batch engine alike: the
 reference on its grid, the initial state, the payload phases and the landing jumps, the
-controller's constants; and the one check of a positive setting."""
+controller's constants; and the one check of a run's settings."""
 
 from __future__ import annotations
 
@@ -11,16 +11,91 @@ import numpy as np
 
 from ..control.tracking import N_CTRL_STATE, ControllerConsts, TrackingController
 from ..model.dynamics import inertia_matrix
+from ..model.params import Payload
 from ..model.plant import N_STATE, OMEGA, V, Plant, PlantConsts
 from ..trajectory.base import Trajectory
 from .disturbances import N_NOISE, Disturbances
+from .integrators import get_integrator
 from .kernels import kernels
+from .signals import MAX_SAMPLES, MODES
 
 
 def check_positive(name, value):
     """``ValueError`` naming ``name`` unless ``value`` is a finite number > 0 (not a bool)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
         raise ValueError(f"`{name}` must be finite and > 0, got {value!r}.")
+
+
+class CheckedRun(NamedTuple):
+    """A run's settings, checked (:func:`check_run`)."""
+
+    tableau: object           # the integrator's Butcher tableau
+    disturbances: Disturbances
+    payloads: tuple           # the disturbances' payloads and the ``payload`` argument
+    nominal: Plant            # the controller's model
+    n_steps: int              # control samples after the first
+    initial_state: np.ndarray | None
+
+
+def check_run(plant: Plant, controller: TrackingController, trajectory: Trajectory, *, duration_s: float,
+              control_period_s: float, substeps: int, mode: str, integrator: str, payload=None,
+              disturbances: Disturbances | None = None, initial_state=None, nominal_plant: Plant | None = None,
+              backend=None) -> CheckedRun:
+    """The one check of a run's settings, for :func:`ddmr.simulate` and every run of
+    :func:`ddmr.sim.batch.simulate_batch` (the arguments of :func:`ddmr.simulate`): a
+    ``TypeError`` or ``ValueError`` naming the argument and its value."""
+    if not isinstance(plant, Plant):
+        raise TypeError(f"`plant` must be a Plant, got {type(plant).__name__}.")
+    if not isinstance(controller, TrackingController):
+        raise TypeError(f"`controller` must be a TrackingController, got {type(controller).__name__}.")
+    if not isinstance(trajectory, Trajectory):
+        raise TypeError(f"`trajectory` must be a Trajectory, got {type(trajectory).__name__}.")
+    check_positive("duration_s", duration_s)
+    check_positive("control_period_s", control_period_s)
+    if control_period_s > duration_s:
+        raise ValueError(f"`control_period_s` must be <= `duration_s`, got "
+                         f"control_period_s={control_period_s}, duration_s={duration_s}.")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"`substeps` must be an integer >= 1, got {substeps!r}.")
+    if mode not in MODES:
+        raise ValueError(f"`mode` must be one of {MODES}, got {mode!r}.")
+    tab = get_integrator(integrator)
+    limit, field = controller.sample_period_limit_s(named=True)
+    if mode == "sampled" and control_period_s > limit * (1 + 1e-12):
+        raise ValueError(
+            f"`control_period_s`={control_period_s} exceeds the controller's smallest filter "
+            f"time constant {limit} s (`{field}` of the velocity loop); a sampled (forward-Euler) "
+            f"filter is then unstable. Lower `control_period_s` or raise `{field}`.")
+    if payload is not None and not isinstance(payload, Payload):
+        raise TypeError(f"`payload` must be a Payload, got {type(payload).__name__}.")
+    dist = Disturbances() if disturbances is None else disturbances
+    if not isinstance(dist, Disturbances):
+        raise TypeError(f"`disturbances` must be Disturbances, got {type(dist).__name__}.")
+    if backend is not None and mode != "sampled":
+        raise ValueError("a MuJoCo plant (`backend`) needs mode='sampled', got mode='continuous'.")
+    if mode == "continuous" and plant.actuator.transport_delay_s > 0.0:
+        raise ValueError(f"an actuator with a transport delay (`transport_delay_s`={plant.actuator.transport_delay_s}) "
+                         "needs mode='sampled', got mode='continuous'.")
+    if mode == "continuous" and dist.needs_sampled_mode:
+        raise ValueError(f"`disturbances` {', '.join(dist.needs_sampled_mode)} need mode='sampled', "
+                         "got mode='continuous'.")
+    payloads = dist.payloads + ((payload,) if payload is not None else ())
+    nominal = plant if nominal_plant is None else nominal_plant
+    if nominal.actuator.kind != plant.actuator.kind:
+        raise ValueError("`nominal_plant` must have the same actuator kind as `plant`.")
+
+    n_steps = int(round(duration_s / control_period_s))
+    if n_steps > MAX_SAMPLES:
+        raise ValueError(f"`duration_s`={duration_s} at `control_period_s`={control_period_s} is "
+                         f"{n_steps:,} samples, more than {MAX_SAMPLES:,}; shorten the run or "
+                         "lengthen the control period.")
+    init = None
+    if initial_state is not None:
+        init = np.asarray(initial_state, dtype=float)
+        if init.shape != (plant.n_state,) or not np.all(np.isfinite(init)):
+            raise ValueError(f"`initial_state` must be {plant.n_state} finite values "
+                             f"{plant.state_labels}, got {initial_state!r}.")
+    return CheckedRun(tab, dist, payloads, nominal, n_steps, init)
 
 
 def reference_grid(trajectory: Trajectory, n_steps: int, substeps: int, h: float, continuous: bool):
