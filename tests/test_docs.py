@@ -49,3 +49,9 @@ def test_readme_sweep_example_validates(tmp_path):
     (tmp_path / "s.toml").write_text(block)
     sweep, _ = load_sweep(tmp_path / "s.toml")
     assert len(draw(sweep)["robot.chassis_mass_kg"]) == 3000     # 1000 draws x 3 grid points
+
+
+def test_metrics_reference_is_up_to_date():
+    from ddmr.sim.metric_defs import markdown as metrics_markdown
+    assert (ROOT / "docs" / "metrics.md").read_text() == metrics_markdown(), (
+        "docs/metrics.md is stale: regenerate it with `python -m ddmr.sim.metric_defs > docs/metrics.md`")

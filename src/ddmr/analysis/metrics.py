@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..sim.metric_defs import METRIC_UNITS  # noqa: F401 (declared with the metrics; re-exported)
 from ..sim.result import SimResult
 from ..sim.windows import CAPTURE_RADIUS_M, LATE_AFTER_S, MAX_LANDINGS, MetricSettings  # noqa: F401
 
@@ -107,23 +108,3 @@ def run_metrics(result: SimResult, settings: MetricSettings = MetricSettings()) 
     if n < 2:
         metrics["control_total_variation_v_per_s"] = None
     return metrics
-
-
-def _error_units() -> dict[str, str]:
-    units = {}
-    for name, u in ERROR_SIGNALS.items():
-        units.update({f"{name}_iae": f"{u} s", f"{name}_ise": f"{u}^2 s", f"{name}_itae": f"{u} s^2",
-                      f"{name}_rms": u, f"{name}_max": u})
-    return units
-
-
-METRIC_UNITS = {
-    **_error_units(), "max_position_error_late_m": "m", "capture_time_s": "s",
-    "tau_R_peak_nm": "N m", "tau_R_rms_nm": "N m", "tau_L_peak_nm": "N m", "tau_L_rms_nm": "N m",
-    "electrical_energy_j": "J", "copper_loss_j": "J", "supply_saturated_fraction": "-",
-    "command_limited_fraction": "-", "control_total_variation_v_per_s": "V/s or N m/s",
-    "i_R_peak_a": "A", "i_R_rms_a": "A", "i_L_peak_a": "A", "i_L_rms_a": "A", "gear_loss_j": "J",
-    "friction_loss_j": "J", "supply_loss_j": "J", "brake_energy_j": "J", "supply_energy_j": "J",
-    **{f"payload{p}_{k}": u for p in range(1, MAX_LANDINGS + 1)
-       for k, u in (("max_position_error_m", "m"), ("recovery_time_s", "s"))},
-}

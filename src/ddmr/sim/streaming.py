@@ -17,18 +17,8 @@ from .._jit import jit, jit_inline, njit
 from .._layout import layout
 from .._vecmath import fmax
 from ..model.plant import TOTAL_LABELS
+from .metric_defs import METRIC_KEYS  # noqa: F401 (the metrics' slots, in the order declared there)
 from .windows import MAX_LANDINGS
-
-METRIC_KEYS = ("e_x_iae", "e_x_ise", "e_x_itae", "e_x_rms", "e_x_max",
-               "e_y_iae", "e_y_ise", "e_y_itae", "e_y_rms", "e_y_max",
-               "e_theta_iae", "e_theta_ise", "e_theta_itae", "e_theta_rms", "e_theta_max",
-               "max_position_error_late_m", "capture_time_s",
-               "tau_R_peak_nm", "tau_R_rms_nm", "tau_L_peak_nm", "tau_L_rms_nm",
-               "electrical_energy_j", "supply_saturated_fraction",
-               "copper_loss_j", "command_limited_fraction", "control_total_variation_v_per_s",
-               "i_R_peak_a", "i_R_rms_a", "i_L_peak_a", "i_L_rms_a",
-               "gear_loss_j", "friction_loss_j", "supply_loss_j", "brake_energy_j", "supply_energy_j") + tuple(
-    f"payload{p}_{k}" for p in range(1, MAX_LANDINGS + 1) for k in ("max_position_error_m", "recovery_time_s"))
 
 
 # Running sums of one run's metrics: ``acc[base + j * stride]`` for row j of these blocks.
@@ -54,9 +44,16 @@ _M_TAU, _M_I, _M_GEAR, _M_WIN = _M["tau_R_peak_nm"], _M["i_R_peak_a"], _M["gear_
 _M_LATE, _M_CAPTURE, _M_ENERGY, _M_SAT, _M_COPPER, _M_LIM, _M_TV = (_M[k] for k in (
     "max_position_error_late_m", "capture_time_s", "electrical_energy_j", "supply_saturated_fraction", "copper_loss_j",
     "command_limited_fraction", "control_total_variation_v_per_s"))
+_M_FRICTION, _M_SUPPLY, _M_BRAKE, _M_SOURCE = (_M[k] for k in (
+    "friction_loss_j", "supply_loss_j", "brake_energy_j", "supply_energy_j"))
 N_ACC = _ACC["_total"]
 assert METRIC_KEYS[:_ACC["EPREV"]] == tuple(f"e_{e}_{k}" for e in ("x", "y", "theta")
                                             for k in ("iae", "ise", "itae", "rms", "max"))
+# the slots metrics_finish fills by offset, as the declarations order them
+assert METRIC_KEYS[_M_TAU:_M_TAU + 4] == ("tau_R_peak_nm", "tau_R_rms_nm", "tau_L_peak_nm", "tau_L_rms_nm")
+assert METRIC_KEYS[_M_I:_M_I + 4] == ("i_R_peak_a", "i_R_rms_a", "i_L_peak_a", "i_L_rms_a")
+assert METRIC_KEYS[_M_WIN:] == tuple(f"payload{p}_{k}" for p in range(1, MAX_LANDINGS + 1)
+                                     for k in ("max_position_error_m", "recovery_time_s"))
 
 
 @jit_inline
@@ -149,10 +146,10 @@ def metrics_finish(acc, base, stride, n, period, dc, tot, tbase, tstride, landin
     supply = tot[tbase + _T_SUPPLY * tstride]
     brake = tot[tbase + _T_BRAKE * tstride]
     out[_M_GEAR] = tot[tbase + _T_GEAR * tstride] if dc else math.nan
-    out[_M_GEAR + 1] = tot[tbase + _T_FRICTION * tstride]
-    out[_M_GEAR + 2] = supply if dc else math.nan
-    out[_M_GEAR + 3] = brake if dc else math.nan
-    out[_M_GEAR + 4] = energy + supply + brake if dc else math.nan
+    out[_M_FRICTION] = tot[tbase + _T_FRICTION * tstride]
+    out[_M_SUPPLY] = supply if dc else math.nan
+    out[_M_BRAKE] = brake if dc else math.nan
+    out[_M_SOURCE] = energy + supply + brake if dc else math.nan
     for j in range(MAX_LANDINGS):
         out[_M_WIN + 2 * j] = math.nan
         out[_M_WIN + 1 + 2 * j] = math.nan

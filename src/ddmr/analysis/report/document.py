@@ -10,25 +10,15 @@ import re
 from pathlib import Path
 
 from ... import __version__
-from ..metrics import METRIC_UNITS
+from ...sim.metric_defs import METRIC_UNITS, METRICS
 from ..results import Results
 from .plotting import color, diverged_text, figures
 from .scenarios import scenario_rows
 
 
-_ERROR_NAMES = {"e_x": "e_x", "e_y": "e_y", "e_theta": "e_θ"}
-_KINDS = {"iae": "IAE ∫|e|dt", "ise": "ISE ∫e²dt", "itae": "ITAE ∫t|e|dt", "rms": "RMS", "max": "max |e|"}
-#: (metrics.json key, row label, better): "min" marks the smallest value as best; None marks nothing.
-METRIC_ROWS = [
-    *[(f"{e}_{k}", f"{name} {_KINDS[k]}", "min") for e, name in _ERROR_NAMES.items() for k in _KINDS],
-    ("max_position_error_late_m", "max position error in the late window (metrics.late_after_s)", "min"),
-    ("capture_time_s", "capture time (error < 5 cm for good; – = never)", "min"),
-    ("tau_R_peak_nm", "peak |τ_R|", "min"), ("tau_L_peak_nm", "peak |τ_L|", "min"),
-    ("tau_R_rms_nm", "RMS τ_R", "min"), ("tau_L_rms_nm", "RMS τ_L", "min"),
-    ("electrical_energy_j", "electrical energy drawn (net)", "min"),
-    # time at the supply limit is neither good nor bad in itself (a bang-bang law lives there)
-    ("supply_saturated_fraction", "fraction of samples at the supply limit", None),
-]
+#: (metrics.json key, row label, better) of the report's table, from the metrics' declarations:
+#: "min" marks the smallest value as best; None marks nothing.
+METRIC_ROWS = [(m.key, m.label, m.better) for m in METRICS if m.label]
 
 
 def best_columns(values, better: str | None) -> set[int]:
