@@ -92,16 +92,18 @@ class EngineMap:
         """One sample from ``state``; ``x`` relative to the reference point (which moves ``v T``)."""
         d, k = self.delay, self.k
         z = np.ascontiguousarray(state[:N_STATE + N_CTRL_STATE], dtype=float).copy()
-        queue = np.zeros((d + 2, 2))           # (the engine's ring, ddmr.sim.engine.delayed_commands)
+        queue = np.zeros((d + 2, 2))           # (the engine's ring, ddmr.sim.sample.delayed_commands)
         for j in range(1, d + 1):
             queue[(k - j) % (d + 2)] = state[N_STATE + N_CTRL_STATE + 2 * (j - 1):][:2]
         counts = np.zeros(2)
         r = self.run
         timing = np.zeros(3)
         mbuf = np.zeros((2, N_MEASURED))
-        self.kern["run_segment"](z, self.ref, 1, k + 1, k, k + 1, self.substeps, self.period, False,
-                                  self.tab.a, self.tab.b, self.tab.c, r.phases, r.phase_steps, r.jumps, r.pn,
-                                  r.cc, self.noise, 0, d, timing, counts, queue, mbuf, self.fine, self.log)
+        self.kern["run_segment"](                  # (by name: the engine's one sample, samples k to k + 1)
+            z=z, ref=self.ref, ref_step=1, n_steps=k + 1, k0=k, k1=k + 1, substeps=self.substeps,
+            period=self.period, continuous=False, a=self.tab.a, b=self.tab.b, c=self.tab.c, phases=r.phases,
+            phase_step=r.phase_steps, jumps=r.jumps, pn=r.pn, cc=r.cc, noise=self.noise, cpr=0, delay=d,
+            timing=timing, counts=counts, queue=queue, mbuf=mbuf, fine=self.fine, log=self.log)
         out = np.concatenate([z, np.zeros(2 * d)])
         out[X] -= self.speed * self.period
         for j in range(1, d + 1):
