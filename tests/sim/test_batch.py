@@ -90,6 +90,23 @@ def test_batch_rejects_mixed_timing():
         simulate_batch([_spec(), _spec(simulation={"duration_s": 5.0})])
 
 
+@pytest.mark.parametrize("change, match", [
+    (dict(substeps=0), r"run 1: `substeps` must be an integer >= 1, got 0"),
+    (dict(control_period_s=-1e-3), r"run 1: `control_period_s` must be finite and > 0, got -0.001"),
+    (dict(mode="hybrid"), r"run 1: `mode` must be one of"),
+    (dict(initial_state=[0.0, 0.0]), r"run 1: `initial_state` must be 7 finite values"),
+])
+def test_a_hand_built_run_gets_the_single_runs_own_check(change, match):
+    """simulate_batch checks each run's settings with the check ddmr.simulate makes, naming the run."""
+    import dataclasses
+    good = _spec()
+    bad = dataclasses.replace(good, sim_kwargs={**good.sim_kwargs, **change})
+    with pytest.raises((ValueError, TypeError), match=match.replace("run 1: ", "")):
+        bad.simulate()                               # the same message, without the run's number
+    with pytest.raises((ValueError, TypeError), match=match):
+        simulate_batch([good, bad])
+
+
 def test_batch_traces_are_the_logged_position_error():
     specs = _specs()[:2]
     res = simulate_batch(specs, trace_every=10)

@@ -10,7 +10,7 @@ initial state and noise seed; they share the reference, the timing and the integ
   with vectorisable sin/cos (:mod:`ddmr._vecmath`). The metrics are summed as the runs
   go, so memory does not grow with the duration.
 * Any other mode or integrator, a fractional or a measurement delay, and batches of fewer
-  than :data:`MIN_LANE_RUNS` runs of a velocity loop, go run by run through :func:`ddmr.sim.engine._run_kernel`, the
+  than :data:`MIN_LANE_RUNS` runs of a velocity loop, go run by run through :func:`ddmr.sim.loop.run_kernel`, the
   single-run loop, logging into a per-run buffer reduced to :data:`METRIC_KEYS`.
 
 Either way every equation is the single-run engine's own function, so a run of the batch
@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._layout import flatten
+from .bundles import BatchOut, BatchRuns, Clock
 from .inputs import check_run, reference_grid, run_inputs
 from .integrators import get_integrator
 from .kernels import kernel_key, kernels
@@ -129,7 +130,7 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
     cpr = int(first.disturbances.encoder_counts_per_rev or 0)
     whole = not timing.any()        # only whole samples of actuation delay: the SIMD lanes run it
     every = max(trace_every, 1)
-    per_run = np.ones(n, dtype=np.bool_)
+    clock = Clock(n_steps, substeps, period, kw["mode"] == "continuous", ref_step)
     # one kernel call per type of controller constants and kinds (the loop of ddmr's that runs)
     parts = [(kernel_key(r.cc), r.cc.loop[0], r.cc.track[0]) for r in runs]
     for key in dict.fromkeys(parts):
@@ -139,20 +140,17 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
         per_run = np.ones(run_idx.size, dtype=np.bool_)
         if kw["mode"] == "sampled" and kw["integrator"] == "rk4" and whole and run_idx.size >= MIN_LANE_RUNS:
             per_run[:] = False                      # (fewer runs than pay for a group's lanes: run by run)
-            idx = run_idx
-            o, f, tr = out[idx], ok[idx], traces[idx]
-            k["lanes_kernel"](z0[idx], ref, n_steps, substeps, period, int(runs[idx[0]].pn.actuator), kind, tkind,
-                               phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx],
-                               noise_std[idx], noise_seed[idx], cpr, delay, u_max[idx], windows[idx], o, f, every, tr)
-            out[idx], ok[idx], traces[idx] = o, f, tr
-        if per_run.any():
-            idx = run_idx[per_run]
-            o, f, tr = out[idx], ok[idx], traces[idx]
-            k["batch_kernel"](z0[idx], ref, ref_step, n_steps, substeps, period, kw["mode"] == "continuous",
-                               tab.a, tab.b, tab.c, phases[idx], phase_steps[idx], jumps[idx],
-                               pn_rows[idx], cc_rows[idx], noise_std[idx], noise_seed[idx], cpr, delay, timing,
-                               first.plant.is_dc, u_max[idx], windows[idx], o, f, every, tr)
-            out[idx], ok[idx], traces[idx] = o, f, tr
+        for lanes, idx in ((True, run_idx[~per_run]), (False, run_idx[per_run])):
+            if idx.size == 0:
+                continue
+            these = BatchRuns(z0[idx], phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx],
+                              noise_std[idx], noise_seed[idx], u_max[idx], windows[idx])
+            res = BatchOut(out[idx], ok[idx], every, traces[idx])
+            if lanes:
+                k["lanes_kernel"](ref, clock, int(runs[idx[0]].pn.actuator), kind, tkind, these, cpr, delay, res)
+            else:
+                k["batch_kernel"](ref, clock, tab, these, cpr, delay, timing, first.plant.is_dc, res)
+            out[idx], ok[idx], traces[idx] = res.metrics, res.ok, res.traces
     out[np.ix_(~ok, _NOT_DIVERGED)] = np.nan     # (it captured nothing)
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}
     result["ok"] = ok

@@ -24,6 +24,7 @@ from ..control.tracking import N_CTRL_STATE, TrackingController
 from ..model.params import Payload
 from ..model.plant import I_R, N_MEASURED, N_STATE, OMEGA, STATE_BOUNDS, TOTAL_LABELS, V, Plant
 from ..trajectory.base import Trajectory
+from .bundles import Carry, Clock, Phases, Sensing
 from .disturbances import N_NOISE, Disturbances
 from .inputs import check_run, payload_phases, reference_grid, run_inputs  # noqa: F401
 from .kernels import kernels
@@ -37,18 +38,15 @@ _PROGRESS_SAMPLES = 100_000  # samples between two progress reports
 V_MAX_M_S, OMEGA_MAX_RAD_S, CURRENT_MAX_A = STATE_BOUNDS[V], STATE_BOUNDS[OMEGA], STATE_BOUNDS[I_R]
 
 
-def _segments(k, planner, run_segment, z, ref, ref_step, n_steps, segment, substeps, control_period_s, mode, tab,
-              run, noise, dist, delay, timing, counts, queue, mbuf, fine, log, progress) -> int:
+def _segments(k, planner, run_segment, carry, ref, clock, tab, run, sensing, segment, fine, log, progress) -> int:
     """The compiled segments of one run from sample ``k`` (the planner called between them);
     returns what :func:`run_kernel` returns."""
+    z, noise, n_steps, phases = carry.z, sensing.noise, clock.n_steps, Phases(run.phases, run.phase_steps, run.jumps)
     reported = 0
     while True:
         if planner is not None and k > 0:
-            planner.fill(k, z[:3] + noise[k, :3], z[3:5] + noise[k, 3:5], ref, ref_step, float(control_period_s))
-        rows = run_segment(z, ref, ref_step, n_steps, k, k + segment, substeps, float(control_period_s),
-                            mode == "continuous", tab.a, tab.b, tab.c, run.phases, run.phase_steps,
-                            run.jumps, run.pn, run.cc, noise, int(dist.encoder_counts_per_rev or 0), delay, timing,
-                            counts, queue, mbuf, fine, log)
+            planner.fill(k, z[:3] + noise[k, :3], z[3:5] + noise[k, 3:5], ref, clock.ref_step, clock.period)
+        rows = run_segment(carry, ref, clock, tab, phases, run.pn, run.cc, sensing, fine, log, k, k + segment)
         done = rows < 0 or rows > n_steps
         if progress is not None and (done or rows - reported >= _PROGRESS_SAMPLES):
             reported = abs(rows) if done else rows
@@ -157,9 +155,11 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
     if backend is not None and (timing[0] > 0 or timing[1] > 0 or timing[2] > 0):
         raise ValueError("a MuJoCo plant (`backend`) takes whole samples of actuation delay only "
                          "(`disturbances.delay_samples`), not `delay_s` or `measurement_delay_s`")
-    counts, queue = np.zeros(2), np.zeros((delay + 2, 2))
     mbuf = np.empty((int(timing[1]) + 2, N_MEASURED))       # as measurement_buffer: the initial state
     mbuf[:] = z[:N_MEASURED]
+    carry = Carry(z, np.zeros(2), np.zeros((delay + 2, 2)), mbuf)
+    clock = Clock(n_steps, substeps, float(control_period_s), mode == "continuous", ref_step)
+    sensing = Sensing(noise, int(dist.encoder_counts_per_rev or 0), delay, timing)
     if log_plant and backend is not None:
         raise ValueError("`log_plant` logs the reduced model's integrator steps; a MuJoCo plant (`backend`) has none")
     n_fine = n_steps * substeps + 1 if log_plant else 1
@@ -184,8 +184,7 @@ def simulate(plant: Plant, controller: TrackingController, trajectory: Trajector
         k = None
     notice = compile_notice(run_segment) if k is not None else contextlib.nullcontext()
     with notice:
-        rows = _segments(k, planner, run_segment, z, ref, ref_step, n_steps, segment, substeps, control_period_s,
-                         mode, tab, run, noise, dist, delay, timing, counts, queue, mbuf, fine, log,
+        rows = _segments(k, planner, run_segment, carry, ref, clock, tab, run, sensing, segment, fine, log,
                          progress) if k is not None else rows
     wall = time.perf_counter() - wall
     status = Status.OK if rows > 0 else Status.DIVERGED

@@ -13,6 +13,7 @@ from ..control.tracking import N_CTRL_STATE, N_INFO
 from ..model.plant import N_MEASURED, N_STATE, OMEGA, V, plant_rhs, track_peaks
 from .disturbances import N_NOISE
 from .integrators import rk_combine, rk_update
+from .bundles import Carry
 from .sample import (advance_controller, delayed_commands, fine_row, held_velocity, land, log_blowup, log_sample,
                      measurement_buffer, next_phase, phase_consts, plant_step, run_diverged, sample_step)
 from .signals import FINE_LABELS
@@ -138,46 +139,48 @@ def _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp
 
 
 @jit
-def run_kernel(z, ref, ref_step, n_steps, substeps, period, continuous, a, b, c,
-                phases, phase_step, jumps, pn, cc, noise, cpr, delay, timing, log):
-    """Simulate ``n_steps`` control periods from ``z`` = (plant 8, controller 8).
+def run_kernel(z, ref, clock, tab, phases, pn, cc, sensing, log):
+    """Simulate ``clock.n_steps`` control periods from ``z`` = (plant 8, controller 8).
 
-    ``a, b, c`` is the integrator's tableau. (With ``"rk4"`` its step gives the very bits of
-    :func:`ddmr.model.plant.plant_rk4_step`, which the batch engine vectorises.)
+    ``tab`` is the integrator's :class:`~ddmr.sim.integrators.Tableau`. (With ``"rk4"`` its
+    step gives the very bits of :func:`ddmr.model.plant.plant_rk4_step`, which the batch
+    engine vectorises.) ``clock`` (:class:`~ddmr.sim.bundles.Clock`) is the timing;
+    ``sensing`` (:class:`~ddmr.sim.bundles.Sensing`) the noise, the encoders and the delays.
 
-    ``phases[p]`` are the plant constants from control step ``phase_step[p]`` on (payload
-    events); at the sample a phase starts, ``(v, ω)`` becomes ``jumps[p]`` (4,, a row-major
-    2 × 2 matrix) times it (a payload landing from rest; the identity for one that lands
-    with the robot, :func:`land`).
+    ``phases.consts[p]`` are the plant constants from control step ``phases.steps[p]`` on
+    (payload events); at the sample a phase starts, ``(v, ω)`` becomes ``phases.jumps[p]``
+    (4,, a row-major 2 × 2 matrix) times it (a payload landing from rest; the identity for
+    one that lands with the robot, :func:`land`).
     Fills ``log`` (n_steps + 1, n_log) and returns the number of rows written. A
     run that diverged returns ``-rows``: its last row holds only the time and the state
     that left the bounds.
     """
-    counts = np.zeros(2)
-    queue = np.zeros((delay + 2, 2))
-    mbuf = measurement_buffer(z, timing)
+    carry = Carry(z, np.zeros(2), np.zeros((sensing.delay + 2, 2)), measurement_buffer(z, sensing.timing))
     fine = np.zeros((1, len(FINE_LABELS)))          # (no plant-rate log)
     # (k0 typed int64, as from Python: a literal 0 compiled run_segment a second time)
-    return run_segment(z, ref, ref_step, n_steps, np.int64(0), n_steps + 1, substeps, period, continuous, a, b, c,
-                        phases, phase_step, jumps, pn, cc, noise, cpr, delay, timing, counts, queue, mbuf, fine,
-                        log)
+    return run_segment(carry, ref, clock, tab, phases, pn, cc, sensing, fine, log, np.int64(0), clock.n_steps + 1)
 
 
 @jit
-def run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous, a, b, c,
-                 phases, phase_step, jumps, pn, cc, noise, cpr, delay, timing, counts, queue, mbuf, fine, log):
+def run_segment(carry, ref, clock, tab, phases, pn, cc, sensing, fine, log, k0, k1):
     """Control samples ``k0 .. k1 - 1`` of :func:`run_kernel` (rows ``k0 ..`` of ``log``), and
     their integrator steps into ``fine`` when it has more than one row (:data:`FINE_LABELS`;
     row ``k · substeps + j`` is the plant at ``t_k + j h``).
 
     The actuation delay is ``delay + timing[0]`` periods (``0 <= timing[0] < 1``), the
-    measurement delay ``timing[1] + timing[2]`` (whole, fraction): the controller at
-    ``t_k`` measures the state of ``t_k − delay``, captured inside the period it falls in
-    (:func:`_plant_period_events`) into the ring ``mbuf``. ``z``, the encoder ``counts``
-    (2,), the command ``queue`` (delay + 2, 2) and ``mbuf`` carry the run from one segment to
-    the next. Returns ``k1`` when the segment ends before the run does, else what
-    :func:`run_kernel` returns.
+    measurement delay ``timing[1] + timing[2]`` (whole, fraction; ``sensing``): the
+    controller at ``t_k`` measures the state of ``t_k − delay``, captured inside the period
+    it falls in (:func:`_plant_period_events`) into the ring ``carry.mbuf``. ``carry``
+    (:class:`~ddmr.sim.bundles.Carry`: the state, the encoder counts, the command ring, the
+    measurement ring) carries the run from one segment to the next. Returns ``k1`` when the
+    segment ends before the run does, else what :func:`run_kernel` returns.
     """
+    z, counts, queue, mbuf = carry.z, carry.counts, carry.queue, carry.mbuf
+    n_steps, substeps, period, continuous, ref_step = (clock.n_steps, clock.substeps, clock.period,
+                                                       clock.continuous, clock.ref_step)
+    a, b, c = tab.a, tab.b, tab.c
+    phase_step, jumps = phases.steps, phases.jumps
+    noise, cpr, delay, timing = sensing.noise, sensing.cpr, sensing.delay, sensing.timing
     h = period / substeps
     n_st = b.shape[0]
     nz = N_STATE + N_CTRL_STATE
@@ -198,12 +201,12 @@ def run_segment(z, ref, ref_step, n_steps, k0, k1, substeps, period, continuous,
     t_switch = frac * period if frac > 0.0 else -1.0
     t_capture = (1.0 - m_frac) * period if m_frac > 0.0 else -1.0
     phase = 0
-    pc = phase_consts(phases[0])
+    pc = phase_consts(phases.consts[0])
     for k in range(k0, min(k1, n_steps + 1)):
         p = next_phase(phase, k, phase_step)
         if p != phase:
             phase = p
-            pc = phase_consts(phases[phase])
+            pc = phase_consts(phases.consts[phase])
             if k == phase_step[phase]:      # the landing itself (not a segment resuming past it)
                 land(z, jumps[phase])
         r = ref[ref_step * k]

@@ -10,6 +10,7 @@ import numpy as np
 
 from ...model.plant import I_L, I_R, N_MEASURED, N_STATE, OMEGA, TAU_PEAK, THETA, V, X, Y
 from ...control.tracking import N_CTRL_STATE
+from ...sim.bundles import Carry, Clock, Phases, Sensing
 from ...sim.disturbances import N_NOISE
 
 _SYMMETRIC = (X, V)              # the v channel's physical states (and i_R + i_L)
@@ -99,11 +100,10 @@ class EngineMap:
         r = self.run
         timing = np.zeros(3)
         mbuf = np.zeros((2, N_MEASURED))
-        self.kern["run_segment"](                  # (by name: the engine's one sample, samples k to k + 1)
-            z=z, ref=self.ref, ref_step=1, n_steps=k + 1, k0=k, k1=k + 1, substeps=self.substeps,
-            period=self.period, continuous=False, a=self.tab.a, b=self.tab.b, c=self.tab.c, phases=r.phases,
-            phase_step=r.phase_steps, jumps=r.jumps, pn=r.pn, cc=r.cc, noise=self.noise, cpr=0, delay=d,
-            timing=timing, counts=counts, queue=queue, mbuf=mbuf, fine=self.fine, log=self.log)
+        self.kern["run_segment"](                  # the engine's own sample k
+            Carry(z, counts, queue, mbuf), self.ref, Clock(k + 1, self.substeps, self.period, False, 1), self.tab,
+            Phases(r.phases, r.phase_steps, r.jumps), r.pn, r.cc, Sensing(self.noise, 0, d, timing), self.fine,
+            self.log, k, k + 1)
         out = np.concatenate([z, np.zeros(2 * d)])
         out[X] -= self.speed * self.period
         for j in range(1, d + 1):
