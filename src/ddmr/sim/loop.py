@@ -31,10 +31,23 @@ def _closed_loop_step(z, ref, ref_base, pc, pn, cc, h, a, b, c, stages, tmp, dxc
         rk_combine(z, h, a[i], stages, i, nz, tmp)
         u[0], u[1] = _sample(tmp[:N_STATE], zero, no_noise, zero, no_counts, h, pn, pc, tmp[N_STATE:],
                              ref[ref_base + int(round(2.0 * c[i]))], cc, dxc, info)
-        plant_rhs(tmp[:N_STATE], u, pc, stages[i, :N_STATE])
-        for m in range(N_CTRL_STATE):
-            stages[i, N_STATE + m] = dxc[m]
-    rk_update(z, h, b, stages, nz)
+        _closed_loop_rates(tmp, u, pc, dxc, stages[i])
+    _closed_loop_update(z, h, b, stages, u, pc)
+
+
+@jit
+def _closed_loop_rates(zs, u, pc, dxc, out):
+    """The rates of plant + controller at a stage: the plant's at the stage's state ``zs`` and
+    input ``u``, the controller's ``dxc``, into ``out`` (compiled once for every law)."""
+    plant_rhs(zs[:N_STATE], u, pc, out[:N_STATE])
+    for m in range(N_CTRL_STATE):
+        out[N_STATE + m] = dxc[m]
+
+
+@jit
+def _closed_loop_update(z, h, b, stages, u, pc):
+    """The step's update of ``z`` from its stages, and the peaks at its end."""
+    rk_update(z, h, b, stages, N_STATE + N_CTRL_STATE)
     track_peaks(z, u[0], u[1], pc)
 
 
@@ -138,6 +151,73 @@ def _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp
             fine_row(fine[row], row * h, z, u, pc)
 
 
+# The parts of a sample that never see the controller's constants, each compiled once for every
+# tracking law (run_segment, which calls the law, is compiled once per law: its own body is a
+# loop of calls). Each was inlined into run_segment before; their arithmetic is unchanged.
+@jit
+def _phase_of(z, k, phase, pc, phases):
+    """The payload phase at sample ``k`` and its plant constants, after ``phase`` and ``pc``; the
+    landing applied to ``z`` at the sample a phase starts."""
+    p = next_phase(phase, k, phases.steps)
+    if p == phase:
+        return phase, pc
+    if k == phases.steps[p]:      # the landing itself (not a segment resuming past it)
+        land(z, phases.jumps[p])
+    return p, phase_consts(phases.consts[p])
+
+
+@jit
+def _measured_state(z, k, mbuf, timing):
+    """The state the controller measures at sample ``k``: this sample's, or with a measurement
+    delay (``timing[1]`` whole periods, ``timing[2]`` a fraction) the one kept in the ring ``mbuf``."""
+    m_delay = int(timing[1])
+    m_frac = timing[2]
+    if not (m_delay > 0 or m_frac > 0.0):
+        return z[:N_STATE]
+    n_buf = m_delay + 1
+    if m_frac == 0.0:           # the state of m_delay samples ago: keep this sample's
+        for m in range(N_MEASURED):
+            mbuf[k % n_buf, m] = z[m]
+    return mbuf[(k - m_delay) % n_buf] if k - m_delay >= (1 if m_frac > 0.0 else 0) else mbuf[n_buf]
+
+
+@jit
+def _apply(z, k, queue, delay, timing, u_r, u_l, u, u_next, pc, r, info, period, substeps, fine, log):
+    """Sample ``k``'s command ``(u_r, u_l)`` through the actuation delay into the held ``u`` (and
+    ``u_next``, the one a fractional delay switches to), the drive's hold, the peaks, the log."""
+    s = z[:N_STATE]
+    u[0], u[1], u_next[0], u_next[1] = delayed_commands(queue, 0, k, delay, timing[0], u_r, u_l)
+    z[V], z[OMEGA] = held_velocity(z[V], z[OMEGA], u[0], u[1], pc)
+    track_peaks(s, u[0], u[1], pc)
+    log_sample(log[k], k, period, r, s, info, u, pc)
+    if fine.shape[0] > 1:
+        fine_row(fine[k * substeps], k * period, s, u, pc)
+
+
+@jit
+def _sampled_period(z, k, dxc, u, u_next, timing, mbuf, pc, period, h, a, b, stages, tmp, substeps, fine):
+    """A sampled controller's period from sample ``k``: its states' Euler step by ``dxc``, the
+    plant's ``substeps`` with the command held (and the events of fractional delays)."""
+    frac, m_delay, m_frac = timing[0], int(timing[1]), timing[2]
+    advance_controller(z, N_STATE, 1, z[N_STATE:], dxc, period)
+    s = z[:N_STATE]
+    if frac > 0.0 or m_frac > 0.0:
+        _plant_period_events(s, u, u_next, frac * period if frac > 0.0 else -1.0,
+                             (1.0 - m_frac) * period if m_frac > 0.0 else -1.0, mbuf[(k + 1) % (m_delay + 1)],
+                             pc, h, a, b, stages, tmp, substeps, fine, k * substeps + 1)
+    else:
+        _plant_period(s, u, pc, h, a, b, stages, tmp, substeps, fine, k * substeps + 1)
+
+
+@jit
+def _blew_up(z, k, period, log):
+    """Whether the run diverged in the period after sample ``k`` (then logged as such in row k + 1)."""
+    if run_diverged(z, z[N_STATE]):
+        log_blowup(log[k + 1], k + 1, period, z)
+        return True
+    return False
+
+
 @jit
 def run_kernel(z, ref, clock, tab, phases, pn, cc, sensing, log):
     """Simulate ``clock.n_steps`` control periods from ``z`` = (plant 8, controller 8).
@@ -179,7 +259,6 @@ def run_segment(carry, ref, clock, tab, phases, pn, cc, sensing, fine, log, k0, 
     n_steps, substeps, period, continuous, ref_step = (clock.n_steps, clock.substeps, clock.period,
                                                        clock.continuous, clock.ref_step)
     a, b, c = tab.a, tab.b, tab.c
-    phase_step, jumps = phases.steps, phases.jumps
     noise, cpr, delay, timing = sensing.noise, sensing.cpr, sensing.delay, sensing.timing
     h = period / substeps
     n_st = b.shape[0]
@@ -192,52 +271,21 @@ def run_segment(carry, ref, clock, tab, phases, pn, cc, sensing, fine, log, k0, 
     u_next = np.empty(2)
     no_noise = np.zeros(N_NOISE)
     no_counts = np.zeros(2)
-    frac = timing[0]
-    m_delay = int(timing[1])
-    m_frac = timing[2]
-    lagged = m_delay > 0 or m_frac > 0.0
-    n_buf = m_delay + 1
-    events = frac > 0.0 or m_frac > 0.0
-    t_switch = frac * period if frac > 0.0 else -1.0
-    t_capture = (1.0 - m_frac) * period if m_frac > 0.0 else -1.0
     phase = 0
     pc = phase_consts(phases.consts[0])
     for k in range(k0, min(k1, n_steps + 1)):
-        p = next_phase(phase, k, phase_step)
-        if p != phase:
-            phase = p
-            pc = phase_consts(phases.consts[phase])
-            if k == phase_step[phase]:      # the landing itself (not a segment resuming past it)
-                land(z, jumps[phase])
+        phase, pc = _phase_of(z, k, phase, pc, phases)
         r = ref[ref_step * k]
-        s = z[:N_STATE]
-        if lagged:
-            if m_frac == 0.0:           # the state of m_delay samples ago: keep this sample's
-                for m in range(N_MEASURED):
-                    mbuf[k % n_buf, m] = s[m]
-            seen = mbuf[(k - m_delay) % n_buf] if k - m_delay >= (1 if m_frac > 0.0 else 0) else mbuf[n_buf]
-            u_r, u_l = _sample(seen, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
-        else:
-            u_r, u_l = _sample(s, k, noise[k], cpr, counts, period, pn, pc, z[N_STATE:], r, cc, dxc, info)
-        u[0], u[1], u_next[0], u_next[1] = delayed_commands(queue, 0, k, delay, frac, u_r, u_l)
-        z[V], z[OMEGA] = held_velocity(z[V], z[OMEGA], u[0], u[1], pc)
-        track_peaks(s, u[0], u[1], pc)
-        log_sample(log[k], k, period, r, s, info, u, pc)
-        if fine.shape[0] > 1:
-            fine_row(fine[k * substeps], k * period, s, u, pc)
+        u_r, u_l = _sample(_measured_state(z, k, mbuf, timing), k, noise[k], cpr, counts, period, pn, pc,
+                           z[N_STATE:], r, cc, dxc, info)
+        _apply(z, k, queue, delay, timing, u_r, u_l, u, u_next, pc, r, info, period, substeps, fine, log)
         if k == n_steps:
             return k + 1
         if continuous:
             _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp, dxc, info, u,
                                 no_noise, no_counts, fine)
         else:
-            advance_controller(z, N_STATE, 1, z[N_STATE:], dxc, period)
-            if events:
-                _plant_period_events(s, u, u_next, t_switch, t_capture, mbuf[(k + 1) % n_buf], pc, h, a, b,
-                                     stages, tmp, substeps, fine, k * substeps + 1)
-            else:
-                _plant_period(s, u, pc, h, a, b, stages, tmp, substeps, fine, k * substeps + 1)
-        if run_diverged(z, z[N_STATE]):
-            log_blowup(log[k + 1], k + 1, period, z)
+            _sampled_period(z, k, dxc, u, u_next, timing, mbuf, pc, period, h, a, b, stages, tmp, substeps, fine)
+        if _blew_up(z, k, period, log):
             return -(k + 2)
     return k1 if k1 <= n_steps else n_steps + 1
