@@ -146,10 +146,14 @@ def simulate_batch(specs: Sequence, *, trace_every: int = 0) -> dict[str, np.nda
             these = BatchRuns(z0[idx], phases[idx], phase_steps[idx], jumps[idx], pn_rows[idx], cc_rows[idx],
                               noise_std[idx], noise_seed[idx], u_max[idx], windows[idx])
             res = BatchOut(out[idx], ok[idx], every, traces[idx])
+            # (the kernels take the bundles' fields by name: see batch_kernel on numba's parallel loops)
             if lanes:
-                k["lanes_kernel"](ref, clock, int(runs[idx[0]].pn.actuator), kind, tkind, these, cpr, delay, res)
+                k["lanes_kernel"](ref=ref, n_steps=n_steps, substeps=substeps, period=period,
+                                  actuator=int(runs[idx[0]].pn.actuator), kind=kind, tkind=tkind, cpr=cpr,
+                                  delay=delay, **these._asdict(), **res._asdict())
             else:
-                k["batch_kernel"](ref, clock, tab, these, cpr, delay, timing, first.plant.is_dc, res)
+                k["batch_kernel"](ref=ref, clock=clock, tab=tab, cpr=cpr, delay=delay, timing=timing,
+                                  dc=first.plant.is_dc, **these._asdict(), **res._asdict())
             out[idx], ok[idx], traces[idx] = res.metrics, res.ok, res.traces
     out[np.ix_(~ok, _NOT_DIVERGED)] = np.nan     # (it captured nothing)
     result = {key: out[:, j] for j, key in enumerate(METRIC_KEYS)}

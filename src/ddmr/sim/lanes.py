@@ -48,23 +48,17 @@ def log_metrics(log, n, period, dc, u_max, late_after, capture, landing, out):
                    capture, landing, out)
 
 
-@njit(cache=True, error_model="numpy")
-def batch_kernel(ref, clock, tab, runs, cpr, delay, timing, dc, res):
-    """Any mode and integrator: each run of ``runs`` (:class:`~ddmr.sim.bundles.BatchRuns`)
-    through :func:`ddmr.sim.loop.run_kernel`, its metrics and traces into ``res``
-    (:class:`~ddmr.sim.bundles.BatchOut`); the controller constants of run ``i`` are
-    ``runs.cc[i]``, flattened from ``RUN_CC0``'s type. (The bundles are opened here, outside
-    the parallel loop: numba loses the writes to a NamedTuple's arrays inside one, numba
-    issues 7135 and 10338.)"""
-    _batch_runs(ref, clock, tab, runs.z0, runs.phases, runs.phase_steps, runs.jumps, runs.pn, runs.cc,
-                runs.noise_std, runs.noise_seed, runs.u_max, runs.windows, cpr, delay, timing, dc,
-                res.metrics, res.ok, res.trace_every, res.traces)
-
-
 @njit(cache=True, error_model="numpy", parallel=True)
-def _batch_runs(ref, clock, tab, z0, phases, phase_steps, jumps, pn_rows, cc_rows, noise_std, noise_seed, u_max,
-                windows, cpr, delay, timing, dc, out, ok, trace_every, traces):
-    """:func:`batch_kernel`'s parallel loop over the runs."""
+def batch_kernel(ref, clock, tab, z0, phases, phase_steps, jumps, pn, cc, noise_std, noise_seed, u_max, windows,
+                 cpr, delay, timing, dc, metrics, ok, trace_every, traces):
+    """Any mode and integrator: each run (row ``i`` of the arrays, as the fields of
+    :class:`~ddmr.sim.bundles.BatchRuns`) through :func:`ddmr.sim.loop.run_kernel`, its
+    metrics, ``ok`` and traces into row ``i`` of ``out``, ``ok`` and ``traces`` (as
+    :class:`~ddmr.sim.bundles.BatchOut`'s); the controller constants of run ``i`` are
+    ``cc[i]``, flattened from ``RUN_CC0``'s type. (Arrays, not the bundles, where a parallel
+    loop writes: numba loses the writes to a NamedTuple's arrays inside one, numba issues
+    7135 and 10338; :func:`ddmr.sim.batch.simulate_batch` passes them by name.)"""
+    pn_rows, cc_rows, out = pn, cc, metrics
     n_steps, period = clock.n_steps, clock.period
     for i in numba.prange(z0.shape[0]):
         log = np.empty((n_steps + 1, _N_LOG))
@@ -344,23 +338,15 @@ def _lanes_group(lo, nl, z0, ref, n_steps, substeps, period, actuator, kind, tki
                            frozen[l], 1 + N_ACC, 1, phase_steps[lo + l], out[lo + l])
 
 
-@njit(cache=True, error_model="numpy")
-def lanes_kernel(ref, clock, actuator, kind, tkind, runs, cpr, delay, res):
+@njit(cache=True, error_model="numpy", parallel=True)
+def lanes_kernel(ref, n_steps, substeps, period, actuator, kind, tkind, z0, phases, phase_steps, jumps, pn, cc,
+                 noise_std, noise_seed, cpr, delay, u_max, windows, metrics, ok, trace_every, traces):
     """Sampled mode, RK4, one velocity loop: groups of LANES runs in parallel over the cores.
     Each step of a group (measurement and controller, metrics, RK4 substeps) is one loop
     over its lanes that compiles to SIMD code; the functions are the single-run engine's.
-    The bundles (``runs``: :class:`~ddmr.sim.bundles.BatchRuns`; ``res``:
-    :class:`~ddmr.sim.bundles.BatchOut`) are opened here, outside the parallel loop (as in
-    :func:`batch_kernel`)."""
-    _lanes_groups(ref, clock.n_steps, clock.substeps, clock.period, actuator, kind, tkind, runs.z0, runs.phases,
-                  runs.phase_steps, runs.jumps, runs.pn, runs.cc, runs.noise_std, runs.noise_seed, cpr, delay,
-                  runs.u_max, runs.windows, res.metrics, res.ok, res.trace_every, res.traces)
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def _lanes_groups(ref, n_steps, substeps, period, actuator, kind, tkind, z0, phases, phase_steps, jumps, pn_rows,
-                  cc_rows, noise_std, noise_seed, cpr, delay, u_max, windows, out, ok, trace_every, traces):
-    """:func:`lanes_kernel`'s parallel loop over the groups of LANES runs."""
+    The arrays are the fields of :class:`~ddmr.sim.bundles.BatchRuns` and
+    :class:`~ddmr.sim.bundles.BatchOut` (as in :func:`batch_kernel`)."""
+    pn_rows, cc_rows, out = pn, cc, metrics
     n = z0.shape[0]
     for g in numba.prange((n + LANES - 1) // LANES):
         _lanes_group(g * LANES, min(LANES, n - g * LANES), z0, ref, n_steps, substeps, period, actuator,

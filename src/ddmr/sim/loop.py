@@ -151,10 +151,11 @@ def _closed_loop_period(z, ref, k, substeps, pc, pn, cc, h, a, b, c, stages, tmp
             fine_row(fine[row], row * h, z, u, pc)
 
 
-# The parts of a sample that never see the controller's constants, each compiled once for every
-# tracking law (run_segment, which calls the law, is compiled once per law: its own body is a
-# loop of calls). Each was inlined into run_segment before; their arithmetic is unchanged.
-@jit
+# The parts of a sample that never see the controller's constants. The large ones (_apply, with
+# the log row; _sampled_period, with the plant's periods) are compiled once for every tracking
+# law and called: run_segment, which calls the law, is compiled once per law. The small ones are
+# inlined: a call per sample of each cost more than their compile (benchmarks/README.md).
+@jit_inline
 def _phase_of(z, k, phase, pc, phases):
     """The payload phase at sample ``k`` and its plant constants, after ``phase`` and ``pc``; the
     landing applied to ``z`` at the sample a phase starts."""
@@ -166,7 +167,7 @@ def _phase_of(z, k, phase, pc, phases):
     return p, phase_consts(phases.consts[p])
 
 
-@jit
+@jit_inline
 def _measured_state(z, k, mbuf, timing):
     """The state the controller measures at sample ``k``: this sample's, or with a measurement
     delay (``timing[1]`` whole periods, ``timing[2]`` a fraction) the one kept in the ring ``mbuf``."""
@@ -209,7 +210,7 @@ def _sampled_period(z, k, dxc, u, u_next, timing, mbuf, pc, period, h, a, b, sta
         _plant_period(s, u, pc, h, a, b, stages, tmp, substeps, fine, k * substeps + 1)
 
 
-@jit
+@jit_inline
 def _blew_up(z, k, period, log):
     """Whether the run diverged in the period after sample ``k`` (then logged as such in row k + 1)."""
     if run_diverged(z, z[N_STATE]):
